@@ -1,0 +1,1 @@
+"""The shell around the fusion core: configuration, service loop, zenoh, recording, command line."""

@@ -1,0 +1,1 @@
+"""One module per ``aided-ins`` subcommand (see daemon/cli.py)."""

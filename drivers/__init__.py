@@ -1,0 +1,1 @@
+"""Device codecs (bytes -> samples), transports (pyserial / python-can) and fake devices."""

@@ -1,0 +1,1 @@
+"""Numerical core: MCRA, strapdown INS, filter, pipeline, simulator, metrics. No I/O, no clocks."""
