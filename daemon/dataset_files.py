@@ -83,7 +83,7 @@ def read_csv(path: Path, columns: tuple[str, ...]) -> FloatArray:
     if bad.any():
         row, col = np.argwhere(bad)[0]
         raise DatasetError(
-            f"{path}:{row + 2}: column {header[col]} is {data[row, col]!r}, must be finite")
+            f"{path}:{row + 2}: column {header[col]} is {float(data[row, col])!r}, must be finite")
     order = [header.index(c) for c in columns]
     data = np.ascontiguousarray(data[:, order])
     if data.shape[0] > 1:
@@ -91,8 +91,8 @@ def read_csv(path: Path, columns: tuple[str, ...]) -> FloatArray:
         if (steps <= 0).any():
             row = int(np.argmax(steps <= 0)) + 1
             raise DatasetError(
-                f"{path}:{row + 2}: time {data[row, 0]!r} does not increase "
-                f"(previous {data[row - 1, 0]!r})")
+                f"{path}:{row + 2}: time {float(data[row, 0])!r} does not increase "
+                f"(previous {float(data[row - 1, 0])!r})")
     return data
 
 
