@@ -1,0 +1,101 @@
+"""The published pose as JSON: the wire schema of ``<prefix>/pose``.
+
+One UTF-8 JSON object per sample (encoding ``application/json``)::
+
+    {
+      "seq": 1234,                        # publication counter since the daemon started
+      "t_mono": 5123.455,                 # s, host CLOCK_MONOTONIC at which the pose is valid
+      "utc": "2026-12-13T19:23:22.123456Z",  # the same instant in UTC (ISO 8601)
+      "state": "navigating",              # initializing | aligning | navigating | degraded | lost
+      "ned_m": [north, east, down],       # position about the configured origin, m
+      "lat_deg": 1.3483, "lon_deg": 103.6831, "height_m": -20.0,   # WGS-84 geodetic
+      "vel_ned_mps": [vn, ve, vd],        # velocity, m/s, NED
+      "rpy_deg": [roll, pitch, yaw],      # ZYX Euler body (FRD) -> NED; yaw 0..360 from north
+      "quat_wxyz": [w, x, y, z],          # the same attitude as a unit quaternion
+      "std": {                            # one-sigma standard deviations
+        "ned_m": [sn, se, sd], "vel_ned_mps": [svn, sve, svd], "rpy_deg": [sr, sp, sy]
+      }
+    }
+
+Only ``state`` says whether the pose may be used: ``lost`` means the IMU is gone and the
+numbers are the last ones kept, not a navigation solution. Floats are written with the
+precision of float64 (``repr``), so a replay can compare them exactly.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from datetime import UTC, datetime
+from typing import Any
+
+from fusion.measurements import Estimate, NavState
+
+
+def utc_iso(unix_s: float) -> str:
+    return datetime.fromtimestamp(unix_s, UTC).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
+
+
+def pose_dict(est: Estimate, seq: int, utc_offset_s: float) -> dict[str, Any]:
+    """The pose object; ``utc_offset_s`` = UTC (unix s) minus monotonic s at publication."""
+    d = math.degrees
+    return {
+        "seq": seq,
+        "t_mono": est.t,
+        "utc": utc_iso(est.t + utc_offset_s),
+        "state": str(est.state),
+        "ned_m": [est.north_m, est.east_m, est.down_m],
+        "lat_deg": d(est.latitude_rad),
+        "lon_deg": d(est.longitude_rad),
+        "height_m": est.height_m,
+        "vel_ned_mps": [est.vn, est.ve, est.vd],
+        "rpy_deg": [d(est.roll_rad), d(est.pitch_rad), d(est.yaw_rad) % 360.0],
+        "quat_wxyz": [est.qw, est.qx, est.qy, est.qz],
+        "std": {
+            "ned_m": [est.std_north_m, est.std_east_m, est.std_down_m],
+            "vel_ned_mps": [est.std_vn, est.std_ve, est.std_vd],
+            "rpy_deg": [d(est.std_roll_rad), d(est.std_pitch_rad), d(est.std_yaw_rad)],
+        },
+    }
+
+
+def encode_pose(est: Estimate, seq: int, utc_offset_s: float) -> bytes:
+    return json.dumps(pose_dict(est, seq, utc_offset_s), separators=(",", ":"),
+                      allow_nan=True).encode()
+
+
+def decode_pose(payload: bytes | str) -> dict[str, Any]:
+    """Parse a pose payload and check its shape; raises ValueError on anything else."""
+    obj = json.loads(payload)
+    if not isinstance(obj, dict):
+        raise ValueError("pose is not a JSON object")
+    for key, n in (("ned_m", 3), ("vel_ned_mps", 3), ("rpy_deg", 3), ("quat_wxyz", 4)):
+        value = obj.get(key)
+        if not isinstance(value, list) or len(value) != n:
+            raise ValueError(f"pose.{key} must be an array of {n} numbers")
+    if obj.get("state") not in {s.value for s in NavState}:
+        raise ValueError(f"pose.state {obj.get('state')!r} is not a navigation state")
+    return obj
+
+
+def estimate_from_pose(obj: dict[str, Any]) -> Estimate:
+    """The Estimate a pose object was made from (UTC and seq dropped)."""
+    r = math.radians
+    std = obj["std"]
+    return Estimate(
+        t=obj["t_mono"],
+        north_m=obj["ned_m"][0], east_m=obj["ned_m"][1], down_m=obj["ned_m"][2],
+        latitude_rad=r(obj["lat_deg"]), longitude_rad=r(obj["lon_deg"]),
+        height_m=obj["height_m"],
+        vn=obj["vel_ned_mps"][0], ve=obj["vel_ned_mps"][1], vd=obj["vel_ned_mps"][2],
+        qw=obj["quat_wxyz"][0], qx=obj["quat_wxyz"][1], qy=obj["quat_wxyz"][2],
+        qz=obj["quat_wxyz"][3],
+        roll_rad=r(obj["rpy_deg"][0]), pitch_rad=r(obj["rpy_deg"][1]),
+        yaw_rad=r(obj["rpy_deg"][2]),
+        std_north_m=std["ned_m"][0], std_east_m=std["ned_m"][1], std_down_m=std["ned_m"][2],
+        std_vn=std["vel_ned_mps"][0], std_ve=std["vel_ned_mps"][1],
+        std_vd=std["vel_ned_mps"][2],
+        std_roll_rad=r(std["rpy_deg"][0]), std_pitch_rad=r(std["rpy_deg"][1]),
+        std_yaw_rad=r(std["rpy_deg"][2]),
+        state=NavState(obj["state"]),
+    )

@@ -1,0 +1,165 @@
+"""The daemon on zenoh: session, publishers, liveliness, status queryable, ``set_pose``.
+
+The daemon is a *peer* listening on the configured endpoints (``tcp/127.0.0.1:7447`` by
+default), multicast scouting off unless configured, so nothing leaks onto the truck's network by
+accident; or a *client* of one or more zenoh routers (many trucks, many consumers). Keys under the
+configured prefix (default ``truck/nav``):
+
+- ``<prefix>/pose``: JSON pose at the configured rate (schema in :mod:`daemon.pose_json`)
+- ``<prefix>/status``: JSON status, 1 Hz, also answered by a queryable on the same key
+- ``<prefix>/alive``: liveliness token, present while the daemon runs
+- ``<prefix>/set_pose``: JSON ``{"lat_deg", "lon_deg", "height_m", "heading_deg"}`` (each key
+  optional, at least one) sets the initial or a corrected pose
+- optionally the pose as ROS 2 ``nav_msgs/Odometry`` CDR on a configured key
+
+Zenoh runs its own threads; the callbacks here only copy data into the daemon's queue.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import zenoh
+
+log = logging.getLogger(__name__)
+
+JSON = "application/json"
+CDR = "application/cdr"
+
+
+def make_config(mode: str, listen: Sequence[str] = (), connect: Sequence[str] = (),
+                multicast_scouting: bool = False) -> zenoh.Config:
+    """A zenoh configuration for ``mode`` peer, client or router with explicit endpoints."""
+    if mode not in ("peer", "client", "router"):
+        raise ValueError(f"zenoh mode must be peer, client or router, got {mode!r}")
+    cfg = zenoh.Config()
+    cfg.insert_json5("mode", json.dumps(mode))
+    cfg.insert_json5("scouting/multicast/enabled", json.dumps(bool(multicast_scouting)))
+    # Listening is a peer's or router's job; a client only connects.
+    cfg.insert_json5("listen/endpoints", json.dumps(list(listen) if mode != "client" else []))
+    cfg.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    return cfg
+
+
+def open_session(mode: str, listen: Sequence[str] = (), connect: Sequence[str] = (),
+                 multicast_scouting: bool = False) -> zenoh.Session:
+    return zenoh.open(make_config(mode, listen, connect, multicast_scouting))
+
+
+@dataclass(slots=True, frozen=True)
+class SetPose:
+    """A requested initial or corrected pose; None leaves that part as it is."""
+
+    latitude_deg: float | None = None
+    longitude_deg: float | None = None
+    height_m: float | None = None
+    heading_deg: float | None = None
+
+
+_SET_POSE_KEYS = {"lat_deg": (-90.0, 90.0), "lon_deg": (-180.0, 180.0),
+                  "height_m": (-1000.0, 10000.0), "heading_deg": (-360.0, 360.0)}
+
+
+def parse_set_pose(payload: bytes) -> SetPose:
+    """Validate a ``set_pose`` message; raises ValueError naming the offending key."""
+    try:
+        obj = json.loads(payload)
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"set_pose is not JSON: {exc}") from exc
+    if not isinstance(obj, dict):
+        raise ValueError("set_pose must be a JSON object")
+    unknown = set(obj) - set(_SET_POSE_KEYS)
+    if unknown:
+        raise ValueError(f"set_pose: unknown keys {sorted(unknown)}")
+    if not obj:
+        raise ValueError("set_pose: give at least one of " + ", ".join(_SET_POSE_KEYS))
+    values: dict[str, float] = {}
+    for key, (lo, hi) in _SET_POSE_KEYS.items():
+        if key not in obj:
+            continue
+        v = obj[key]
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise ValueError(f"set_pose.{key} must be a finite number")
+        if not lo <= v <= hi:
+            raise ValueError(f"set_pose.{key} must be within [{lo}, {hi}]")
+        values[key] = float(v)
+    return SetPose(values.get("lat_deg"), values.get("lon_deg"), values.get("height_m"),
+                   values.get("heading_deg"))
+
+
+class NavZenoh:
+    """The daemon's zenoh face. ``status_json`` is called from zenoh's thread for queries."""
+
+    def __init__(self, session: zenoh.Session, prefix: str,
+                 status_json: Callable[[], bytes],
+                 on_set_pose: Callable[[SetPose], None],
+                 ros2_odometry_key: str = "") -> None:
+        self.session = session
+        self.prefix = prefix.rstrip("/")
+        self._status_json = status_json
+        self._on_set_pose = on_set_pose
+        self.set_pose_rejected = 0
+        # Poses are dropped rather than queued when a link is congested: a late pose is useless.
+        self._pose = session.declare_publisher(
+            f"{self.prefix}/pose", encoding=zenoh.Encoding(JSON),
+            congestion_control=zenoh.CongestionControl.DROP, express=True)
+        self._status = session.declare_publisher(
+            f"{self.prefix}/status", encoding=zenoh.Encoding(JSON))
+        self._odom = (session.declare_publisher(
+            ros2_odometry_key, encoding=zenoh.Encoding(CDR),
+            congestion_control=zenoh.CongestionControl.DROP, express=True)
+            if ros2_odometry_key else None)
+        self._token = session.liveliness().declare_token(f"{self.prefix}/alive")
+        self._queryable = session.declare_queryable(f"{self.prefix}/status", self._on_query)
+        self._set_pose_sub = session.declare_subscriber(f"{self.prefix}/set_pose",
+                                                        self._on_set_pose_sample)
+
+    def publish_pose(self, payload: bytes) -> None:
+        self._pose.put(payload)
+
+    def publish_odometry(self, payload: bytes) -> None:
+        if self._odom is not None:
+            self._odom.put(payload)
+
+    def publish_status(self, payload: bytes) -> None:
+        self._status.put(payload)
+
+    def _on_query(self, query: zenoh.Query) -> None:
+        try:
+            query.reply(f"{self.prefix}/status", self._status_json(),
+                        encoding=zenoh.Encoding(JSON))
+        except Exception:  # zenoh swallows callback errors; say what went wrong
+            log.exception("status query failed")
+
+    def _on_set_pose_sample(self, sample: zenoh.Sample) -> None:
+        try:
+            request = parse_set_pose(sample.payload.to_bytes())
+        except ValueError as exc:
+            self.set_pose_rejected += 1
+            log.warning("%s", exc)
+            return
+        log.info("set_pose received: %s", request)
+        self._on_set_pose(request)
+
+    def close(self) -> None:
+        for entity in (self._set_pose_sub, self._queryable, self._token, self._pose,
+                       self._status, self._odom):
+            if entity is not None:
+                try:
+                    entity.undeclare()
+                except Exception as exc:  # already closed with the session
+                    log.debug("undeclare: %s", exc)
+
+
+def status_from_reply(replies: Any) -> dict[str, Any] | None:
+    """The first good status reply of a ``session.get`` as a dict, or None."""
+    for reply in replies:
+        if reply.ok is not None:
+            obj = json.loads(reply.ok.payload.to_bytes())
+            return obj if isinstance(obj, dict) else None
+    return None
