@@ -1,0 +1,519 @@
+"""Streaming MCRA noise estimation and reduction of accelerometer channels (paper section II).
+
+Minima controlled recursive averaging (Cohen & Berdugo 2002, adopted by Liu et al.): per channel
+and frequency bin, the noise power is a recursive average of the noisy power whose smoothing
+factor rises towards one when a signal is likely present; presence is decided by the ratio of the
+locally smoothed power to its running minimum. The estimated noise amplitude is then subtracted
+from each bin (with a spectral floor) and the frames are overlap-added back.
+
+Frames and exactness
+    Frames of N = ``frame_len`` samples with hop M = N/2. Analysis and synthesis windows are both
+    sqrt(periodic Hann), whose squares sum to one at 50 % overlap. The output is formed as
+    ``y = x - c`` where ``c`` is the overlap-added *removed* part ``(1 - G)·Y``: mathematically the
+    same as resynthesising ``G·Y``, but a gain of exactly one gives ``c = 0`` and therefore ``y``
+    bit-identical to ``x``.
+
+Low-band protection
+    Gravity and the vehicle's slow specific force are the most stationary part of an accelerometer
+    signal, so plain MCRA learns them as noise and subtracts them. A slow causal baseline (2nd-order
+    Butterworth low-pass at ``low_cut_hz``, started at steady state on the first sample) is taken
+    out before the STFT, the gain is held at one for bins below ``low_cut_hz``, and because
+    ``y = x - c`` the baseline is implicitly added back untouched. ``low_cut_hz = 0`` disables it.
+
+Deviations from the paper's printed equations (see DESIGN.md 4.1)
+    - Smoothing, minima and the presence test work on the *power* |Y|², as in Cohen's MCRA (the
+      paper says "amplitude"); δ is therefore a power ratio.
+    - Cohen's three-bin frequency smoothing (weights 1/4, 1/2, 1/4) precedes eq. 2.
+    - Eq. 10 updates the noise with the noisy power |Y|², not the ratio A_SNR it prints.
+
+Latency and indexing
+    Output sample k is input sample k (no phase delay), but it becomes final only when the frame
+    ending N-1 samples later has arrived: ``latency_samples = N - 1`` (3.495 s at 700 samples and
+    200 Hz). Output is released a hop (M samples) at a time, in order; ``emitted`` counts the
+    samples returned so far, so the first row returned by a push is input sample ``emitted``
+    (read before the push). ``flush()`` finalises the tail at the end of a recording.
+
+Streaming equals batch
+    All numerical work is done per completed hop block, whatever the sizes of the pushes, so any
+    chunking gives bit-identical output; ``batch(x)`` is ``push(x)`` followed by ``flush()``.
+
+Calibration of δ (``delta``)
+    δ is a Neyman-Pearson threshold: it fixes the false-presence rate, the fraction of bin-frames
+    with I = 1 on pure white noise (bins at or above the cut-off except Nyquist, after the first
+    2L frames). At the paper's settings δ = 2.9 gives 1.04 % (± 0.02 % over seeds;
+    ``WHITE_NOISE_FALSE_PRESENCE``); δ = 2.5 gives 3.3 %, 3.0 gives 0.79 %, and Cohen's δ = 5
+    gives 0.006 %, so almost every onset of real motion above the cut-off would be learned as
+    noise. The rate depends on the frame: at N = 64 with rescaled time constants α_s' = 0.98
+    averages many more frames, S/S_min is much tighter, and δ = 2.9 flags nothing; δ ≈ 1.45
+    gives 1 % there. ``white_noise_false_presence`` measures the rate and ``calibrate_delta``
+    finds the δ for a target rate.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import signal
+
+log = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+
+# The rate at which the paper's δ calibration below was measured (fraction of bin-frames).
+WHITE_NOISE_FALSE_PRESENCE = 0.0104
+
+_TINY = float(np.finfo(np.float64).tiny)
+
+
+@dataclass(slots=True, frozen=True)
+class McraParams:
+    """MCRA parameters, named by the paper's symbols; defaults are the paper's (200 Hz).
+
+    The smoothing factors and L are stated for a hop of ``reference_hop_s`` seconds (the paper's
+    M = 350 samples at 200 Hz). For any other hop M' the filter keeps the time constants:
+    α' = α^(M'/M) and L' = round(L·M/M') (see ``effective``).
+    """
+
+    frame_len: int = field(default=700, metadata={
+        "min": 4, "doc": "N: samples per STFT frame (even)."})
+    hop: int = field(default=350, metadata={
+        "min": 2, "doc": "M: samples between frames; must be N/2 (50 % overlap)."})
+    alpha_s: float = field(default=0.8, metadata={
+        "gt": 0.0, "max": 0.999999, "doc": "α_s: time smoothing of the local power (eq. 2)."})
+    alpha_p: float = field(default=0.1, metadata={
+        "gt": 0.0, "max": 0.999999, "doc": "α_p: smoothing of the presence probability (eq. 9)."})
+    alpha_d: float = field(default=0.95, metadata={
+        "gt": 0.0, "max": 0.999999, "doc": "α_d: noise averaging when no signal (eqs. 10-11)."})
+    L: int = field(default=15, metadata={
+        "min": 1, "doc": "L: frames between resets of the temporary minimum (eqs. 5-6)."})
+    delta: float = field(default=2.9, metadata={
+        "gt": 1.0, "doc": "δ: presence threshold on the power ratio S/S_min (eq. 8)."})
+    low_cut_hz: float = field(default=0.5, metadata={
+        "min": 0.0, "doc": "Below this the gain is one and a causal baseline is kept (0: off)."})
+    floor: float = field(default=0.1, metadata={
+        "min": 0.0, "max": 1.0, "doc": "Spectral floor: smallest gain of a bin (1: no change)."})
+    reference_hop_s: float = field(default=1.75, metadata={
+        "gt": 0.0, "doc": "Hop duration at which alpha_* and L are stated (paper: 350/200 Hz)."})
+
+    def __post_init__(self) -> None:
+        if self.frame_len < 4 or self.frame_len % 2:
+            raise ValueError(f"frame_len must be even and >= 4, got {self.frame_len}")
+        if self.hop * 2 != self.frame_len:
+            raise ValueError(
+                f"hop must be frame_len/2 = {self.frame_len // 2} (50 % overlap), got {self.hop}")
+        for name in ("alpha_s", "alpha_p", "alpha_d"):
+            value = getattr(self, name)
+            if not 0.0 < value < 1.0:
+                raise ValueError(f"{name} must be in (0, 1), got {value}")
+        if self.L < 1:
+            raise ValueError(f"L must be >= 1, got {self.L}")
+        if not self.delta > 1.0:
+            raise ValueError(f"delta must be > 1 (a power ratio), got {self.delta}")
+        if not (math.isfinite(self.low_cut_hz) and self.low_cut_hz >= 0.0):
+            raise ValueError(f"low_cut_hz must be >= 0, got {self.low_cut_hz}")
+        if not 0.0 <= self.floor <= 1.0:
+            raise ValueError(f"floor must be in [0, 1], got {self.floor}")
+        if not self.reference_hop_s > 0.0:
+            raise ValueError(f"reference_hop_s must be > 0, got {self.reference_hop_s}")
+
+    @classmethod
+    def with_frame(cls, frame_len: int, base: McraParams | None = None) -> McraParams:
+        """``base`` (default: the paper's) with another frame length and hop N/2."""
+        return replace(base or cls(), frame_len=frame_len, hop=frame_len // 2)
+
+    def effective(self, rate_hz: float) -> tuple[float, float, float, int]:
+        """Per-frame (α_s, α_p, α_d, L) at ``rate_hz``, rescaled to keep the time constants."""
+        ratio = (self.hop / rate_hz) / self.reference_hop_s
+        return (self.alpha_s ** ratio, self.alpha_p ** ratio, self.alpha_d ** ratio,
+                max(1, round(self.L / ratio)))
+
+
+class Mcra:
+    """Streaming MCRA over ``channels`` columns sampled at ``rate_hz``.
+
+    ``push(x)`` takes an (n, channels) array (n may be 0, 1 or thousands) and returns the
+    (m, channels) samples that became final, in input order (m is a multiple of the hop M).
+    ``gains`` is a diagnostic: None estimates the gains (normal use); a number holds the gain of
+    every bin above the cut-off at that value (1.0 reproduces the input exactly); an array of
+    shape (frames, bins, channels) replays gains recorded from ``gain`` of an earlier run, which
+    splits a run into its (linear) effect on the clean signal and on the noise; ``keep_gains``
+    records them (``gain_history``).
+    """
+
+    def __init__(self, params: McraParams | None = None, channels: int = 3,
+                 rate_hz: float = 200.0, *, names: Sequence[str] | None = None,
+                 gains: float | FloatArray | None = None, keep_gains: bool = False) -> None:
+        self.params = params if params is not None else McraParams()
+        if channels < 1:
+            raise ValueError(f"channels must be >= 1, got {channels}")
+        if not (math.isfinite(rate_hz) and rate_hz > 0):
+            raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
+        p = self.params
+        if p.low_cut_hz >= rate_hz / 2:
+            raise ValueError(f"low_cut_hz {p.low_cut_hz} must be below Nyquist {rate_hz / 2}")
+        self.channels = channels
+        self.rate_hz = float(rate_hz)
+        self.names = tuple(names) if names is not None else tuple(str(i) for i in range(channels))
+        if len(self.names) != channels:
+            raise ValueError(f"{len(self.names)} names given for {channels} channels")
+        self.alpha_s, self.alpha_p, self.alpha_d, self.L = p.effective(rate_hz)
+
+        n, m = p.frame_len, p.hop
+        self.bins = n // 2 + 1
+        k = np.arange(n)
+        self._win: FloatArray = np.sqrt(0.5 - 0.5 * np.cos(2.0 * np.pi * k / n))
+        # Bins below the cut-off keep gain one (the first _kc bins).
+        self._kc = int(np.count_nonzero(self.frequencies_hz < p.low_cut_hz)) \
+            if p.low_cut_hz > 0 else 0
+        if p.low_cut_hz > 0:
+            self._ba: tuple[FloatArray, FloatArray] | None = signal.butter(
+                2, p.low_cut_hz, btype="low", fs=rate_hz)
+            self._zi0: FloatArray = signal.lfilter_zi(*self._ba)
+        else:
+            self._ba = None
+            self._zi0 = np.zeros(2)
+        self._zi: FloatArray | None = None
+
+        c, kb = channels, self.bins
+        self._acc: FloatArray = np.zeros((m, c))     # the hop block being filled (rows = samples)
+        self._xprev: FloatArray = np.zeros((m, c))   # the previous block, next to be output
+        self._frame: FloatArray = np.zeros((c, n))   # residual frame: previous half, new half
+        self._ctail: FloatArray = np.zeros((c, m))   # second half of the last removed frame
+        self._S: FloatArray = np.zeros((c, kb))
+        self._Smin: FloatArray = np.zeros((c, kb))
+        self._Stmp: FloatArray = np.zeros((c, kb))
+        self._lam: FloatArray = np.zeros((c, kb))
+        self._p: FloatArray = np.zeros((c, kb))
+        self._P: FloatArray = np.zeros((c, kb))
+        self._I: NDArray[np.bool_] = np.zeros((c, kb), dtype=bool)
+        self._G: FloatArray = np.ones((c, kb))
+        self._empty: FloatArray = np.zeros((0, c))
+        self._empty.flags.writeable = False
+        self._fill = 0
+        self._frames = 0
+        self._pushed = 0
+        self._emitted = 0
+        self._flushed = False
+
+        self._gain_log: list[FloatArray] | None = [] if keep_gains else None
+        self._fixed_gain: float | None = None
+        self._gain_track: FloatArray | None = None
+        if isinstance(gains, np.ndarray):
+            if gains.ndim != 3 or gains.shape[1:] != (kb, c):
+                raise ValueError(f"gains must have shape (frames, {kb}, {c}), got {gains.shape}")
+            self._gain_track = np.ascontiguousarray(gains, dtype=np.float64)
+        elif gains is not None:
+            self._fixed_gain = float(gains)
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def frame_len(self) -> int:
+        return self.params.frame_len
+
+    @property
+    def hop(self) -> int:
+        return self.params.hop
+
+    @property
+    def latency_samples(self) -> int:
+        """Worst-case samples between an input sample and its final output (N - 1)."""
+        return self.params.frame_len - 1
+
+    @property
+    def latency_s(self) -> float:
+        return self.latency_samples / self.rate_hz
+
+    @property
+    def pushed(self) -> int:
+        """Input samples accepted so far."""
+        return self._pushed
+
+    @property
+    def emitted(self) -> int:
+        """Output samples returned so far = input index of the next output sample."""
+        return self._emitted
+
+    @property
+    def frames(self) -> int:
+        """STFT frames processed so far."""
+        return self._frames
+
+    @property
+    def frequencies_hz(self) -> FloatArray:
+        """Centre frequency of each bin, shape (bins,)."""
+        return np.arange(self.bins, dtype=np.float64) * (self.rate_hz / self.params.frame_len)
+
+    @property
+    def cutoff_bins(self) -> int:
+        """Number of low bins held at gain one."""
+        return self._kc
+
+    @property
+    def noise_power(self) -> FloatArray:
+        """Noise power estimate λ per bin after the last frame, shape (bins, channels).
+
+        Units: (m/s²)² summed over the windowed frame, i.e. comparable to ``power``.
+        """
+        return self._lam.T.copy()
+
+    @property
+    def power(self) -> FloatArray:
+        """Noisy power |Y|² of the last frame (of the residual), shape (bins, channels)."""
+        return self._P.T.copy()
+
+    @property
+    def presence(self) -> FloatArray:
+        """Signal presence probability p' per bin after the last frame, (bins, channels)."""
+        return self._p.T.copy()
+
+    @property
+    def indicator(self) -> NDArray[np.bool_]:
+        """Presence indicator I of the last frame (eq. 8), shape (bins, channels)."""
+        return self._I.T.copy()
+
+    @property
+    def gain(self) -> FloatArray:
+        """Spectral gain applied to the last frame, shape (bins, channels)."""
+        return self._G.T.copy()
+
+    @property
+    def gain_history(self) -> FloatArray:
+        """Gains of every frame so far, shape (frames, bins, channels) (needs keep_gains)."""
+        if self._gain_log is None:
+            raise RuntimeError("construct with keep_gains=True to record the gains")
+        if not self._gain_log:
+            return np.zeros((0, self.bins, self.channels))
+        return np.stack(self._gain_log).transpose(0, 2, 1).copy()
+
+    # ------------------------------------------------------------------ input
+    def _reject(self, x: FloatArray) -> None:
+        row, col = (int(v) for v in np.argwhere(~np.isfinite(x))[0])
+        raise ValueError(
+            f"MCRA input channel {self.names[col]} sample {self._pushed + row} is "
+            f"{x[row, col]!r}; samples must be finite")
+
+    def push(self, x: FloatArray) -> FloatArray:
+        """Add (n, channels) samples; return the (m, channels) samples that became final."""
+        if self._flushed:
+            raise RuntimeError("MCRA was flushed; make a new instance for a new stream")
+        if x.ndim != 2 or x.shape[1] != self.channels:
+            raise ValueError(f"expected an (n, {self.channels}) array, got shape {x.shape}")
+        if not np.isfinite(x).all():
+            self._reject(x)
+        n = x.shape[0]
+        fill = self._fill
+        m = self.params.hop
+        if fill + n < m:  # the common case when fed one sample at a time: copy and return
+            self._acc[fill:fill + n] = x
+            self._fill = fill + n
+            self._pushed += n
+            return self._empty
+        blocks = (fill + n) // m
+        outputs = blocks - (1 if self._frames == 0 else 0)
+        out = np.empty((outputs * m, self.channels))
+        row = 0
+        pos = 0
+        for _ in range(blocks):
+            take = m - fill
+            self._acc[fill:] = x[pos:pos + take]
+            pos += take
+            fill = 0
+            emit = self._frames > 0
+            self._block(m, out[row:row + m] if emit else None)
+            if emit:
+                row += m
+        rest = n - pos
+        self._acc[:rest] = x[pos:]
+        self._fill = rest
+        self._pushed += n
+        self._emitted += row
+        return out
+
+    def push_sample(self, values: Sequence[float]) -> FloatArray:
+        """Add one sample given as a sequence of ``channels`` floats (cheapest per-sample path)."""
+        if len(values) != self.channels:
+            raise ValueError(f"expected {self.channels} values, got {len(values)}")
+        for col, v in enumerate(values):
+            if not math.isfinite(v):
+                raise ValueError(
+                    f"MCRA input channel {self.names[col]} sample {self._pushed} is {v!r}; "
+                    "samples must be finite")
+        if self._fill + 1 < self.params.hop and not self._flushed:
+            self._acc[self._fill] = values
+            self._fill += 1
+            self._pushed += 1
+            return self._empty
+        return self.push(np.asarray(values, dtype=np.float64).reshape(1, self.channels))
+
+    def flush(self) -> FloatArray:
+        """End of stream: return every sample not yet returned (the zero-padded tail)."""
+        if self._flushed:
+            return self._empty
+        m = self.params.hop
+        fill = self._fill
+        pending = (m if self._frames > 0 else 0) + fill
+        self._flushed = True
+        if pending == 0:
+            return self._empty
+        out = np.empty((pending, self.channels))
+        row = 0
+        # Complete the partial block with residual zeros, then one all-zero block for the rest.
+        self._acc[fill:] = 0.0
+        for real in (fill, 0):
+            emit = self._frames > 0
+            if emit:
+                take = min(m, pending - row)
+                self._block(real, out[row:row + take], take)
+                row += take
+            else:
+                self._block(real, None)
+            if row >= pending:
+                break
+        self._emitted += row
+        self._fill = 0
+        return out
+
+    def batch(self, x: FloatArray) -> FloatArray:
+        """Whole recording in, same length out (equal to streaming plus ``flush``)."""
+        if self._pushed or self._frames:
+            raise RuntimeError("batch needs a fresh Mcra instance")
+        head = self.push(x)
+        tail = self.flush()
+        return np.concatenate([head, tail]) if head.size else tail
+
+    # ------------------------------------------------------------------ per-frame work
+    def _block(self, real: int, out: FloatArray | None, take: int | None = None) -> None:
+        """Process the filled block ``_acc`` (its first ``real`` rows are samples, the rest pad).
+
+        Writes the block before it (now final) to ``out`` (its first ``take`` rows) if given.
+        """
+        m = self.params.hop
+        frame = self._frame
+        frame[:, :m] = frame[:, m:]
+        new = frame[:, m:]
+        if real:
+            block = self._acc[:real]
+            if self._ba is not None:
+                if self._zi is None:
+                    self._zi = self._zi0[:, None] * block[0][None, :]
+                base, self._zi = signal.lfilter(self._ba[0], self._ba[1], block, axis=0,
+                                                zi=self._zi)
+                np.subtract(block.T, base.T, out=new[:, :real])
+            else:
+                new[:, :real] = block.T
+        new[:, real:] = 0.0
+        removed = self._frame_gain()
+        corr = self._ctail
+        corr += removed[:, :m]
+        if out is not None:
+            rows = out.shape[0] if take is None else take
+            np.subtract(self._xprev[:rows], corr.T[:rows], out=out[:rows])
+        self._ctail = removed[:, m:]
+        self._xprev, self._acc = self._acc, self._xprev
+        self._frames += 1
+
+    def _frame_gain(self) -> FloatArray:
+        """MCRA on the current residual frame; returns the windowed removed part (C, N)."""
+        Y = np.fft.rfft(self._frame * self._win, axis=1)
+        P = self._P
+        np.square(Y.real, out=P)
+        P += np.square(Y.imag)
+        # Cohen's frequency smoothing, weights 1/4 1/2 1/4 (mirrored at DC and Nyquist).
+        Sf = 0.5 * P
+        Sf[:, 1:-1] += 0.25 * (P[:, :-2] + P[:, 2:])
+        Sf[:, 0] += 0.5 * P[:, 1]
+        Sf[:, -1] += 0.5 * P[:, -2]
+        S, Smin, Stmp = self._S, self._Smin, self._Stmp
+        first = self._frames == 0
+        if first:
+            S[:] = Sf
+            Smin[:] = Sf
+            Stmp[:] = Sf
+            self._lam[:] = P
+        else:
+            a_s = self.alpha_s
+            S *= a_s
+            S += (1.0 - a_s) * Sf                       # eq. 2
+            if self._frames % self.L == 0:              # eqs. 5-6: restart the search window
+                np.minimum(Stmp, S, out=Smin)
+                Stmp[:] = S
+            else:                                       # eqs. 3-4
+                np.minimum(Smin, S, out=Smin)
+                np.minimum(Stmp, S, out=Stmp)
+        # eqs. 7-9: presence indicator on S/S_min and its recursive average.
+        np.greater(S, self.params.delta * np.maximum(Smin, _TINY), out=self._I)
+        p = self._p
+        a_p = self.alpha_p
+        p *= a_p
+        p += (1.0 - a_p) * self._I
+        G = self._G
+        if self._gain_track is not None:
+            G[:] = self._gain_track[self._frames].T
+        elif self._fixed_gain is not None:
+            G.fill(self._fixed_gain)
+        else:
+            # Magnitude subtraction |Y| - sqrt(λ(l)) as a gain, with the spectral floor. λ(l) is
+            # estimated from the frames before this one, so a transient does not remove itself.
+            np.divide(self._lam, np.maximum(P, _TINY), out=G)
+            np.sqrt(G, out=G)
+            np.subtract(1.0, G, out=G)
+            np.maximum(G, self.params.floor, out=G)
+        G[:, :self._kc] = 1.0
+        if self._gain_log is not None:
+            self._gain_log.append(G.copy())
+        # eqs. 10-11 with the noisy power |Y|²: λ(l+1), for the next frame.
+        a_d = self.alpha_d + (1.0 - self.alpha_d) * p
+        lam = self._lam
+        if not first:
+            lam *= a_d
+            lam += (1.0 - a_d) * P
+        removed = np.fft.irfft((1.0 - G) * Y, n=self.params.frame_len, axis=1)
+        removed *= self._win
+        return removed
+
+
+def white_noise_false_presence(params: McraParams | None = None, rate_hz: float = 200.0,
+                               frames: int | None = None, channels: int = 3,
+                               seed: int = 1) -> float:
+    """Fraction of bin-frames flagged present (I = 1) on unit white noise.
+
+    Counts bins at or above the cut-off (except Nyquist) after the first 2L frames; ``frames``
+    defaults to 2L + 400.
+    """
+    mcra = Mcra(params, channels=channels, rate_hz=rate_hz)
+    if frames is None:
+        frames = 2 * mcra.L + 400
+    rng = np.random.default_rng(seed)
+    hop = mcra.hop
+    flagged = 0
+    counted = 0
+    lo = max(mcra.cutoff_bins, 1)
+    for _ in range(frames):
+        mcra.push(rng.standard_normal((hop, channels)))
+        if mcra.frames > 2 * mcra.L:
+            ind = mcra.indicator[lo:-1]
+            flagged += int(ind.sum())
+            counted += ind.size
+    if counted == 0:
+        raise ValueError(f"{frames} frames are too few: the first 2L = {2 * mcra.L} are skipped")
+    return flagged / counted
+
+
+def calibrate_delta(params: McraParams | None = None, target: float = 0.01,
+                    rate_hz: float = 200.0, frames: int | None = None) -> float:
+    """δ giving ``target`` false presence on white noise for these parameters (bisection)."""
+    base = params if params is not None else McraParams()
+    lo, hi = 1.0 + 1e-6, 20.0
+    for _ in range(14):  # on log δ; the rate falls monotonically as δ grows
+        mid = math.sqrt(lo * hi)
+        rate = white_noise_false_presence(replace(base, delta=mid), rate_hz, frames=frames)
+        if rate > target:
+            lo = mid
+        else:
+            hi = mid
+    return math.sqrt(lo * hi)
