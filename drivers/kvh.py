@@ -1,0 +1,350 @@
+"""Pure codecs for the KVH DSP-5000 single-axis fibre-optic gyro (DESIGN.md 3.2).
+
+No I/O and no clock. Both codecs emit ``KvhReading`` in the device's sense (positive clockwise
+seen from above when the sensitive axis points down); ``drivers.mounting`` applies the axis sign.
+
+- ``dsp-ascii`` (``DspAsciiCodec``): lines ``f"{value:15.6f}   {bit}\\r\\n"`` at about 100 Hz;
+  parsed by whitespace, not by column. A line does not say which mode made it, so the codec is
+  told the mode the transport commanded (``R`` rate °/s, ``A`` incremental angle ° since the
+  last line, ``P`` integrated angle ° modulo 360). In ``P`` mode the codec unwraps across 360°.
+- ``dsp-binary`` (``DspBinaryCodec``): 4-byte words, most significant byte first, at 1000 Hz:
+  bit 31 valid, bits 30-29 sync counter, bits 28-27 type (0 rate, 1 incremental, 2 integrated),
+  bit 26 parity, bits 25-0 two's-complement value; LSB 60 µ°/s (rate), 6 µ° (angles).
+  Assumptions where the description is silent: even parity over all 32 bits, and the
+  integrated angle is reported in [-180°, 180°) with the incremental-angle LSB. A stream has no
+  sync byte, so lock needs 8 consecutive words with good parity, one type and counters +1.
+
+``KvhReading.delta`` is the angle change since the previous reading (rad) in the angle modes —
+the increment itself in ``A``, the unwrapped difference in ``P`` — and NaN when the chain is
+broken (first line, after a bad line or a ``Z``); the transport divides it by the line period.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from enum import StrEnum
+
+import numpy as np
+
+from drivers.dmars import CodecStats
+
+_DEG = math.pi / 180.0
+
+
+class KvhMode(StrEnum):
+    """What the gyro reports, keyed by its one-letter command."""
+
+    RATE = "R"
+    INCREMENT = "A"
+    ANGLE = "P"
+
+
+ZERO_COMMAND = "Z"
+
+
+@dataclass(slots=True, frozen=True)
+class KvhReading:
+    """``value``: rad/s in rate mode, rad (increment, or unwrapped integrated angle) otherwise;
+    ``delta``: rad since the previous reading or NaN; ``counter``: binary sync counter or -1."""
+
+    mode: KvhMode
+    value: float
+    delta: float
+    valid: bool
+    counter: int = -1
+
+
+def _wrap_deg(d: float) -> float:
+    return (d + 180.0) % 360.0 - 180.0
+
+
+class _AngleChain:
+    """Turns successive angle readings into unwrapped angles and deltas."""
+
+    __slots__ = ("prev_deg", "unwrapped_deg")
+
+    def __init__(self) -> None:
+        self.prev_deg: float | None = None
+        self.unwrapped_deg = 0.0
+
+    def reset(self) -> None:
+        self.prev_deg = None
+
+    def step(self, angle_deg: float) -> tuple[float, float]:
+        """(unwrapped angle, delta) in rad; delta NaN at a chain start."""
+        if self.prev_deg is None:
+            self.unwrapped_deg = angle_deg
+            delta = math.nan
+        else:
+            d = _wrap_deg(angle_deg - self.prev_deg)
+            self.unwrapped_deg += d
+            delta = d * _DEG
+        self.prev_deg = angle_deg
+        return self.unwrapped_deg * _DEG, delta
+
+
+_LINE = re.compile(rb"[ \t\0]*([+-]?\d{1,8}(?:\.\d{1,9})?)[ \t]+([01])[ \t\0\r]*")
+_MAX_LINE = 64  # a real line is 21 bytes; anything longer has garbage in it
+_MAX_ABS = 100000.0
+
+
+class DspAsciiCodec:
+    """``dsp-ascii`` lines. ``mode`` follows the last command the transport sent."""
+
+    preset = "dsp-ascii"
+    rate_hz = 100.0
+    baudrate = 38400
+    line_bytes = 21
+
+    def __init__(self, mode: KvhMode | str = KvhMode.RATE) -> None:
+        self.mode = KvhMode(mode)
+        self.stats = CodecStats()
+        self._buf = b""
+        self._overflow = False
+        self._chain = _AngleChain()
+
+    def set_mode(self, mode: KvhMode | str) -> None:
+        """The transport commanded ``mode``; lines after this are read in it."""
+        self.mode = KvhMode(mode)
+        self._chain.reset()
+
+    def zeroed(self) -> None:
+        """The transport sent ``Z``: the integrated angle restarts at zero."""
+        self._chain.reset()
+
+    def reset(self) -> None:
+        self._buf = b""
+        self._overflow = False
+        self._chain.reset()
+
+    def feed(self, data: bytes) -> list[KvhReading]:
+        """Readings completed by ``data`` (any bytes; never raises)."""
+        st = self.stats
+        st.bytes += len(data)
+        buf = self._buf + data
+        lines = buf.split(b"\n")
+        rest = lines.pop()
+        if len(rest) > _MAX_LINE:
+            # no newline for too long: garbage; forget it and the line it ends up in
+            st.dropped_bytes += len(rest)
+            rest = b""
+            if not self._overflow:
+                st.resyncs += 1
+            self._overflow = True
+        self._buf = rest
+        out: list[KvhReading] = []
+        mode = self.mode
+        match = _LINE.fullmatch
+        for line in lines:
+            if self._overflow:
+                self._overflow = False
+                st.dropped_bytes += len(line) + 1
+                self._chain.reset()
+                continue
+            m = match(line) if len(line) <= _MAX_LINE else None
+            if m is None:
+                if line.strip(b" \t\0\r"):
+                    st.checksum_failures += 1
+                    st.dropped_bytes += len(line) + 1
+                    self._chain.reset()
+                continue
+            v = float(m[1])
+            if not -_MAX_ABS < v < _MAX_ABS:
+                st.checksum_failures += 1
+                self._chain.reset()
+                continue
+            valid = m[2] == b"1"
+            if not valid:
+                st.invalid_flags += 1
+            st.frames += 1
+            if mode is KvhMode.RATE:
+                out.append(KvhReading(mode, v * _DEG, math.nan, valid))
+            elif mode is KvhMode.INCREMENT:
+                out.append(KvhReading(mode, v * _DEG, v * _DEG, valid))
+            else:
+                value, delta = self._chain.step(v)
+                out.append(KvhReading(mode, value, delta, valid))
+        return out
+
+    def encode(self, value: float, valid: bool = True, mode: KvhMode | str | None = None) -> bytes:
+        """One line; ``value`` in SI for ``mode`` (rad/s or rad; integrated angle wrapped
+        into [0, 360) degrees)."""
+        md = KvhMode(mode) if mode is not None else self.mode
+        deg = value / _DEG
+        if md is KvhMode.ANGLE:
+            deg %= 360.0
+            if deg >= 359.9999995:  # would print as 360.000000
+                deg = 0.0
+        return f"{deg:15.6f}   {1 if valid else 0}\r\n".encode("ascii")
+
+
+_TYPE_OF = {KvhMode.RATE: 0, KvhMode.INCREMENT: 1, KvhMode.ANGLE: 2}
+_MODE_OF = {0: KvhMode.RATE, 1: KvhMode.INCREMENT, 2: KvhMode.ANGLE}
+_LSB_DEG = {0: 60e-6, 1: 6e-6, 2: 6e-6}
+_LOCK_WORDS = 8
+
+
+def _even_parity_ok(words: np.ndarray) -> np.ndarray:
+    return (np.bitwise_count(words) & 1) == 0
+
+
+class DspBinaryCodec:
+    """``dsp-binary`` 4-byte words. ``mode`` is ignored: each word says its own type."""
+
+    preset = "dsp-binary"
+    rate_hz = 1000.0
+    baudrate = 115200
+    line_bytes = 4
+
+    def __init__(self, mode: KvhMode | str = KvhMode.RATE) -> None:
+        self.mode = KvhMode(mode)
+        self.stats = CodecStats()
+        self._buf = bytearray()
+        self._locked = False
+        self._next_counter = 0
+        self._type = 0
+        self._was_locked = False
+        self._chain = _AngleChain()
+
+    def set_mode(self, mode: KvhMode | str) -> None:
+        self.mode = KvhMode(mode)
+
+    def zeroed(self) -> None:
+        self._chain.reset()
+
+    def reset(self) -> None:
+        self._buf = bytearray()
+        self._locked = False
+        self._chain.reset()
+
+    @staticmethod
+    def _words(arr: np.ndarray) -> np.ndarray:
+        a = arr.astype(np.uint32)
+        return (a[:-3] << 24) | (a[1:-2] << 16) | (a[2:-1] << 8) | a[3:]
+
+    def feed(self, data: bytes) -> list[KvhReading]:
+        """Readings completed by ``data`` (any bytes; never raises)."""
+        st = self.stats
+        st.bytes += len(data)
+        self._buf += data
+        out: list[KvhReading] = []
+        while True:
+            if not self._locked and not self._find_lock():
+                break
+            if not self._take_words(out):
+                break
+        return out
+
+    def _find_lock(self) -> bool:
+        buf = self._buf
+        need = 4 * _LOCK_WORDS
+        if len(buf) < need:
+            return False
+        w = self._words(np.frombuffer(bytes(buf), np.uint8))
+        ok = _even_parity_ok(w) & (((w >> 27) & 3) != 3)
+        cnt = (w >> 29) & 3
+        typ = (w >> 27) & 3
+        npos = len(buf) - need + 1
+        good = ok[:npos].copy()
+        for j in range(1, _LOCK_WORDS):
+            sl = slice(4 * j, 4 * j + npos)
+            good &= ok[sl] & (cnt[sl] == (cnt[:npos] + j) % 4) & (typ[sl] == typ[:npos])
+        hits = np.flatnonzero(good)
+        if hits.size == 0:
+            drop = npos
+            self.stats.dropped_bytes += drop
+            del buf[:drop]
+            return False
+        p = int(hits[0])
+        if p:
+            self.stats.dropped_bytes += p
+            del buf[:p]
+        if self._was_locked:
+            self.stats.resyncs += 1
+        self._locked = self._was_locked = True
+        self._next_counter = int(cnt[p])
+        self._type = int(typ[p])
+        self._chain.reset()
+        return True
+
+    def _take_words(self, out: list[KvhReading]) -> bool:
+        """Decode whole words while the lock holds; False when more bytes are needed."""
+        buf = self._buf
+        nw = len(buf) // 4
+        if nw == 0:
+            return False
+        a = np.frombuffer(bytes(buf[: 4 * nw]), dtype=">u4").astype(np.uint32)
+        par = _even_parity_ok(a)
+        cnt = (a >> 29) & 3
+        typ = (a >> 27) & 3
+        expected = (self._next_counter + np.arange(nw)) % 4
+        good = par & (typ == self._type) & (cnt == expected)
+        bad = np.flatnonzero(~good)
+        f = int(bad[0]) if bad.size else nw
+        if f:
+            self._emit(a[:f], out)
+            self._next_counter = (self._next_counter + f) % 4
+            del buf[: 4 * f]
+        if f == nw:
+            return False
+        # the word at f breaks the lock: count why, then rescan from the byte after it
+        st = self.stats
+        if not par[f]:
+            st.checksum_failures += 1
+        elif cnt[f] != expected[f]:
+            st.counter_gaps += 1
+        self._locked = False
+        st.dropped_bytes += 1
+        del buf[:1]
+        return True
+
+    def _emit(self, words: np.ndarray, out: list[KvhReading]) -> None:
+        st = self.stats
+        raw = (words & 0x3FFFFFF).astype(np.int64)
+        raw -= (raw & 0x2000000) << 1
+        valid = (words >> 31).astype(bool)
+        st.frames += int(words.shape[0])
+        st.invalid_flags += int(words.shape[0] - np.count_nonzero(valid))
+        t = self._type
+        mode = _MODE_OF[t]
+        deg = (raw * _LSB_DEG[t]).tolist()
+        cnts = ((words >> 29) & 3).tolist()
+        for v, ok, c in zip(deg, valid.tolist(), cnts, strict=True):
+            if t == 0:
+                out.append(KvhReading(mode, v * _DEG, math.nan, ok, c))
+            elif t == 1:
+                out.append(KvhReading(mode, v * _DEG, v * _DEG, ok, c))
+            else:
+                value, delta = self._chain.step(v)
+                out.append(KvhReading(mode, value, delta, ok, c))
+
+    def encode(self, value: float, valid: bool = True, mode: KvhMode | str | None = None,
+               counter: int = 0) -> bytes:
+        """One word; ``value`` in SI for ``mode`` (integrated angle wrapped to [-180, 180))."""
+        md = KvhMode(mode) if mode is not None else self.mode
+        t = _TYPE_OF[md]
+        deg = value / _DEG
+        if md is KvhMode.ANGLE:
+            deg = _wrap_deg(deg)
+        raw = round(deg / _LSB_DEG[t])
+        raw = max(-(1 << 25), min((1 << 25) - 1, raw)) & 0x3FFFFFF
+        word = (int(valid) << 31) | ((counter & 3) << 29) | (t << 27) | raw
+        if bin(word).count("1") & 1:
+            word |= 1 << 26
+        return word.to_bytes(4, "big")
+
+
+KvhCodec = DspAsciiCodec | DspBinaryCodec
+
+KVH_PRESETS = ("dsp-ascii", "dsp-binary")
+
+
+def make_kvh_codec(preset: str = "dsp-ascii", mode: KvhMode | str = KvhMode.RATE) -> KvhCodec:
+    """The codec for ``preset`` (``dsp-ascii`` or ``dsp-binary``)."""
+    if preset == "dsp-ascii":
+        return DspAsciiCodec(mode)
+    if preset == "dsp-binary":
+        return DspBinaryCodec(mode)
+    raise ValueError(f"unknown KVH preset {preset!r}; known: {list(KVH_PRESETS)}")

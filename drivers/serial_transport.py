@@ -1,0 +1,291 @@
+"""Serial transports: the DMARS-I and KVH readers the daemon runs, one per reader thread.
+
+``SerialLink`` owns the port: exclusive open, short read time-outs, and when the port vanishes
+(USB adapter unplugged, udev link or fake pseudo-terminal gone) it closes, then reopens the
+*path* with back-off (50 ms doubling to 0.5 s), so a device that comes back is read again
+within a second. Readers never raise for I/O trouble; they count it in their health.
+
+``DmarsReader.read(timeout)`` / ``KvhReader.read(timeout)`` block for at most ``timeout``
+seconds and return the samples completed meanwhile as ``fusion.measurements`` types, in vehicle
+axes, time-stamped on the host monotonic clock (``drivers.timing``). ``samples(stop)`` iterates
+until the ``threading.Event`` is set. ``health()`` is safe to call from any thread. Only decoding
+(vectorised) and bookkeeping happen here: nothing CPU-heavy.
+
+Optional ``raw_sink(t, data)`` receives every chunk of raw bytes with its receipt time (for the
+recorder) in the reader thread; it must be quick.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import time
+from collections.abc import Callable, Iterator
+from threading import Event
+
+import numpy as np
+import serial
+
+from drivers.dmars import FrameCodec
+from drivers.health import Health, HealthSnapshot
+from drivers.kvh import ZERO_COMMAND, KvhMode, KvhReading, make_kvh_codec
+from drivers.layout import get_layout
+from drivers.mounting import Mounting
+from drivers.timing import CounterClock, Unwrapper
+from fusion.measurements import ImuSample, YawGyroSample
+
+log = logging.getLogger(__name__)
+
+RawSink = Callable[[float, bytes], None]
+
+
+def _now() -> float:
+    return time.monotonic_ns() / 1e9
+
+
+class SerialLink:
+    """A serial port by path that reopens itself with back-off. Not thread-safe: one reader."""
+
+    def __init__(self, port: str, baudrate: int, *, exclusive: bool = True,
+                 backoff_initial_s: float = 0.05, backoff_max_s: float = 0.5,
+                 on_open: Callable[[], None] | None = None, health: Health | None = None) -> None:
+        self.port = port
+        self.baudrate = baudrate
+        self.exclusive = exclusive
+        self.backoff_initial_s = backoff_initial_s
+        self.backoff_max_s = backoff_max_s
+        self.on_open = on_open
+        self.health = health or Health(device=port)
+        self._ser: serial.Serial | None = None
+        self._backoff = backoff_initial_s
+        self._next_try = 0.0
+        self._opened_before = False
+
+    @property
+    def is_open(self) -> bool:
+        return self._ser is not None
+
+    def _try_open(self) -> bool:
+        now = time.monotonic()
+        if now < self._next_try:
+            return False
+        try:
+            ser = serial.Serial(self.port, self.baudrate, timeout=0, exclusive=self.exclusive)
+            ser.reset_input_buffer()  # bytes queued while nobody listened are stale
+        except (OSError, serial.SerialException, ValueError) as exc:
+            self._next_try = now + self._backoff
+            self._backoff = min(self._backoff * 2, self.backoff_max_s)
+            log.debug("open %s failed: %s", self.port, exc)
+            return False
+        self._ser = ser
+        self._backoff = self.backoff_initial_s
+        with self.health.lock:
+            self.health.connected = True
+            if self._opened_before:
+                self.health.reconnects += 1
+        if self._opened_before:
+            log.info("%s reopened", self.port)
+        self._opened_before = True
+        if self.on_open is not None:
+            self.on_open()
+        return True
+
+    def _lost(self, exc: BaseException) -> None:
+        log.warning("%s lost: %s", self.port, exc)
+        self.close()
+        self._next_try = time.monotonic() + self.backoff_initial_s
+
+    def read(self, timeout: float) -> bytes:
+        """Bytes received within ``timeout`` s (b'' on time-out or while the port is away)."""
+        deadline = time.monotonic() + timeout
+        while self._ser is None:
+            if self._try_open():
+                break
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return b""
+            time.sleep(min(left, max(0.0, self._next_try - time.monotonic()), 0.05) or 0.005)
+        ser = self._ser
+        assert ser is not None
+        try:
+            ser.timeout = max(0.0, deadline - time.monotonic())
+            data = ser.read(max(1, ser.in_waiting))
+            if data:
+                waiting = ser.in_waiting
+                if waiting:
+                    data += ser.read(waiting)
+            return bytes(data)
+        except (OSError, serial.SerialException) as exc:
+            self._lost(exc)
+            return b""
+
+    def write(self, data: bytes) -> bool:
+        if self._ser is None:
+            return False
+        try:
+            self._ser.write(data)
+            return True
+        except (OSError, serial.SerialException) as exc:
+            self._lost(exc)
+            return False
+
+    def close(self) -> None:
+        ser, self._ser = self._ser, None
+        with self.health.lock:
+            self.health.connected = False
+        if ser is not None:
+            with contextlib.suppress(OSError, serial.SerialException):
+                ser.close()
+
+
+class DmarsReader:
+    """DMARS-I (or any ``drivers.layout`` preset) on a serial port -> ``ImuSample``."""
+
+    def __init__(self, port: str, baudrate: int | None = None, preset: str = "dmars-19",
+                 mounting: Mounting | None = None, *, raw_sink: RawSink | None = None,
+                 exclusive: bool = True) -> None:
+        self.layout = get_layout(preset)
+        self.codec = FrameCodec(self.layout)
+        self.mounting = mounting or Mounting()
+        self.raw_sink = raw_sink
+        self.health_counters = Health(device=f"imu:{port}")
+        baud = baudrate or self.layout.baudrate
+        self.link = SerialLink(port, baud, exclusive=exclusive, on_open=self.codec.reset,
+                               health=self.health_counters)
+        frame_s = self.layout.length * 10 / baud  # start + 8 data + stop bits per byte
+        self.clock = CounterClock(self.layout.rate_hz, latency_s=frame_s)
+        self._unwrap = Unwrapper(self.layout.counter_modulus, self.layout.max_gap)
+
+    def read(self, timeout: float = 0.1) -> list[ImuSample]:
+        data = self.link.read(timeout)
+        if not data:
+            return []
+        host_t = _now()
+        if self.raw_sink is not None:
+            self.raw_sink(host_t, data)
+        block = self.codec.feed_block(data)
+        n = len(block)
+        if n == 0:
+            return []
+        index, jump = self._unwrap.unwrap(block.counter)
+        if jump > 0:
+            t_old = self.clock.stamp(index[:jump], host_t)
+            self.clock.reset()
+            t = np.concatenate([t_old, self.clock.stamp(index[jump:], host_t)])
+        else:
+            if jump == 0:
+                self.clock.reset()
+            t = self.clock.stamp(index, host_t)
+        gyro = self.mounting.to_vehicle(block.gyro).T.tolist()
+        accel = self.mounting.to_vehicle(block.accel).T.tolist()
+        self.health_counters.samples(host_t, n)
+        return list(map(ImuSample, t.tolist(), accel[0], accel[1], accel[2],
+                        gyro[0], gyro[1], gyro[2], block.status.tolist(),
+                        block.counter.tolist()))
+
+    def samples(self, stop: Event, timeout: float = 0.1) -> Iterator[ImuSample]:
+        while not stop.is_set():
+            yield from self.read(timeout)
+
+    def health(self) -> HealthSnapshot:
+        return self.health_counters.snapshot(self.codec.stats, _now())
+
+    def close(self) -> None:
+        self.link.close()
+
+
+class KvhReader:
+    """KVH DSP-5000 on a serial port -> ``YawGyroSample`` (rate about vehicle z, rad/s).
+
+    Sends the configured mode (each command three times) when the port opens and again after
+    ``silence_s`` without a line; ``zero()`` sends ``Z``. In the angle modes the rate is the
+    angle change over the line period learnt from the line rate. ``mounting`` gives the axis
+    sign (see ``drivers.mounting``).
+    """
+
+    def __init__(self, port: str, baudrate: int | None = None, preset: str = "dsp-ascii",
+                 mode: KvhMode | str = KvhMode.RATE, mounting: Mounting | None = None, *,
+                 silence_s: float = 0.5, raw_sink: RawSink | None = None,
+                 exclusive: bool = True) -> None:
+        self.codec = make_kvh_codec(preset, mode)
+        self.mode = KvhMode(mode)
+        self.mounting = mounting or Mounting()
+        self.mounting.check_single_axis()
+        self._factor = 1.0 / self.mounting.yaw_axis_factor
+        self.silence_s = silence_s
+        self.raw_sink = raw_sink
+        self.health_counters = Health(device=f"yaw_gyro:{port}")
+        baud = baudrate or self.codec.baudrate
+        self.link = SerialLink(port, baud, exclusive=exclusive, on_open=self._on_open,
+                               health=self.health_counters)
+        self.clock = CounterClock(self.codec.rate_hz, learn_rate=True,
+                                  latency_s=self.codec.line_bytes * 10 / baud)
+        self._index = 0
+        self._last_line = 0.0
+        self._last_command = 0.0
+
+    def _on_open(self) -> None:
+        self.codec.reset()
+        self.clock.reset()
+        self._send_mode()
+
+    def _send_mode(self) -> None:
+        self._last_command = time.monotonic()
+        self.codec.set_mode(self.mode)
+        self.link.write(self.mode.value.encode() * 3)
+
+    def set_mode(self, mode: KvhMode | str) -> None:
+        """Command another mode (sent now and after every silence)."""
+        self.mode = KvhMode(mode)
+        self._send_mode()
+
+    def zero(self) -> None:
+        """Zero the integrated angle (``Z``, three times)."""
+        if self.link.write(ZERO_COMMAND.encode() * 3):
+            self.codec.zeroed()
+
+    def read(self, timeout: float = 0.1) -> list[YawGyroSample]:
+        data = self.link.read(timeout)
+        mono = time.monotonic()
+        if self.link.is_open and mono - max(self._last_line, self._last_command) > self.silence_s:
+            log.info("%s silent for %.1f s: sending mode %s", self.link.port, self.silence_s,
+                     self.mode.value)
+            self._send_mode()
+        if not data:
+            return []
+        host_t = _now()
+        if self.raw_sink is not None:
+            self.raw_sink(host_t, data)
+        readings = self.codec.feed(data)
+        if not readings:
+            return []
+        self._last_line = mono
+        n = len(readings)
+        index = np.arange(self._index + 1, self._index + n + 1, dtype=np.int64)
+        self._index += n
+        t = self.clock.stamp(index, host_t).tolist()
+        period = 1.0 / self.clock.rate_hz
+        f = self._factor
+        out = []
+        for ti, r in zip(t, readings, strict=True):
+            out.append(YawGyroSample(ti, _rate(r, period) * f, r.valid))
+        self.health_counters.samples(host_t, n)
+        # angle modes without a delta yet give NaN: not a measurement
+        return [s for s in out if not math.isnan(s.rate_rad_s)]
+
+    def samples(self, stop: Event, timeout: float = 0.1) -> Iterator[YawGyroSample]:
+        while not stop.is_set():
+            yield from self.read(timeout)
+
+    def health(self) -> HealthSnapshot:
+        return self.health_counters.snapshot(self.codec.stats, _now())
+
+    def close(self) -> None:
+        self.link.close()
+
+
+def _rate(r: KvhReading, period_s: float) -> float:
+    if r.mode is KvhMode.RATE:
+        return r.value
+    return r.delta / period_s

@@ -1,0 +1,95 @@
+"""Host time stamps for device samples: remove receive jitter with the device's counter.
+
+A sample is received some variable delay after it was measured (UART, USB polling, scheduling),
+never before. With a counter ticking at a known rate, ``t = offset + index / rate`` where the
+offset is the lower envelope of ``host receipt time - index / rate`` over a sliding window: the
+least-delayed samples pin it, the jitter of the others goes away. ``latency_s`` (the frame's own
+transmission time, which even the least-delayed sample suffers) is subtracted.
+
+When the device rate is only nominal (KVH ±3 %, wheel node crystal), ``learn_rate`` fits it as
+the least-squares slope of index against receipt time over a long window.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+class CounterClock:
+    """Maps an unwrapped sample index (int, +1 per device sample) to host monotonic seconds."""
+
+    def __init__(self, rate_hz: float, *, window_s: float = 2.0, latency_s: float = 0.0,
+                 learn_rate: bool = False, rate_window_s: float = 20.0) -> None:
+        self.nominal_rate_hz = rate_hz
+        self.rate_hz = rate_hz
+        self.window_s = window_s
+        self.latency_s = latency_s
+        self.learn_rate = learn_rate
+        self.rate_window_s = rate_window_s
+        self._anchors: deque[tuple[float, int]] = deque()  # (host time, index), one per batch
+        self._last_t = -np.inf
+
+    def reset(self) -> None:
+        """The counter restarted or jumped: forget the fit (the rate estimate stays)."""
+        self._anchors.clear()
+
+    def stamp(self, index: NDArray[np.int64], host_t: float) -> NDArray[np.float64]:
+        """Times of samples ``index`` (ascending) all received by ``host_t``."""
+        if index.shape[0] == 0:
+            return np.zeros(0)
+        last = int(index[-1])
+        anchors = self._anchors
+        anchors.append((host_t, last))
+        horizon = max(self.window_s, self.rate_window_s if self.learn_rate else 0.0)
+        while len(anchors) > 2 and host_t - anchors[0][0] > horizon:
+            anchors.popleft()
+        a = np.array(anchors, dtype=np.float64)
+        if self.learn_rate and a.shape[0] >= 8 and a[-1, 0] - a[0, 0] >= 2.0:
+            slope = float(np.polyfit(a[:, 0], a[:, 1], 1)[0])
+            if 0.8 * self.nominal_rate_hz < slope < 1.2 * self.nominal_rate_hz:
+                self.rate_hz = slope
+        recent = a[a[:, 0] >= host_t - self.window_s]
+        offset = float(np.min(recent[:, 0] - recent[:, 1] / self.rate_hz))
+        t = offset + index.astype(np.float64) / self.rate_hz - self.latency_s
+        # never earlier than what was already published: time stamps are monotonic per device
+        t = np.maximum(t, self._last_t)
+        self._last_t = float(t[-1])
+        return t
+
+
+class Unwrapper:
+    """Unwraps a counter modulo ``modulus`` into a growing index; reports discontinuities.
+
+    A step of more than ``max_step`` counts, or of zero, is a discontinuity (device restart,
+    counter jump, long outage): the caller resets its clock there.
+    """
+
+    def __init__(self, modulus: int, max_step: int) -> None:
+        self.modulus = modulus
+        self.max_step = max_step
+        self._prev: int | None = None
+        self._index = 0
+
+    def reset(self) -> None:
+        self._prev = None
+
+    def unwrap(self, counters: NDArray[np.int64]) -> tuple[NDArray[np.int64], int]:
+        """(index per counter, position of the last discontinuity in this batch or -1)."""
+        n = counters.shape[0]
+        if n == 0:
+            return np.zeros(0, np.int64), -1
+        c = counters.astype(np.int64)
+        prev = self._prev if self._prev is not None else int(c[0]) - 1
+        steps = np.diff(c, prepend=prev) % self.modulus
+        bad = (steps == 0) | (steps > self.max_step)
+        if self._prev is None:
+            bad[0] = True
+        steps[bad] = 1
+        index = self._index + np.cumsum(steps)
+        self._index = int(index[-1])
+        self._prev = int(c[-1])
+        hits = np.flatnonzero(bad)
+        return index, int(hits[-1]) if hits.size else -1

@@ -1,0 +1,270 @@
+"""Pure codec for the rear-wheel encoder CAN message (DESIGN.md 3.3).
+
+The DBC is the source of truth: the message and signal names come from configuration, and the
+bit positions, widths, byte orders, signedness and scales are read from the DBC with cantools
+once, then compiled into shift-and-mask extractors (cantools' own per-frame decode costs tens of
+microseconds; the compiled form a few). Tests check the compiled form against cantools.
+
+Per accepted frame the codec forms tick deltas with rollover at 2^N (N the DBC width of the tick
+signals): ``d = (new - old) mod 2^N; if d >= 2^(N-1): d -= 2^N``. A checksum failure, a
+rolling-counter gap (or repeat), an invalid bit or an ``INVALID`` direction breaks the delta
+chain: that frame's reading has ``valid=False`` and the next good frame starts a new chain. The
+codec has no clock; the transport divides by the frame period.
+
+Checksums (``checksum_kind``): ``'sum8-id'`` (default DBC: 0xFF XOR the byte sum of the other
+payload bytes and both identifier bytes, mod 256), ``'xor8'`` (XOR of the other payload bytes),
+``'none'``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from drivers.dmars import CodecStats
+
+if TYPE_CHECKING:
+    from cantools.database.can import Signal
+
+DEFAULT_DBC = "rear_wheels.dbc"
+DIRECTION_INVALID = 3
+
+
+def default_dbc_path() -> Path:
+    """The DBC shipped as package data."""
+    return Path(str(resources.files("drivers") / "data" / DEFAULT_DBC))
+
+
+@dataclass(slots=True, frozen=True)
+class SignalSpec:
+    """One signal compiled from the DBC: ``raw = (payload_int >> shift) & mask``."""
+
+    name: str
+    shift: int
+    length: int
+    big_endian: bool
+    signed: bool
+    scale: float
+    offset: float
+    start_byte: int
+    end_byte: int  # exclusive: the payload bytes the signal touches
+
+    @property
+    def mask(self) -> int:
+        return (1 << self.length) - 1
+
+    def raw(self, little: int, big: int) -> int:
+        v = ((big if self.big_endian else little) >> self.shift) & self.mask
+        if self.signed and v >> (self.length - 1):
+            v -= 1 << self.length
+        return v
+
+    def insert(self, little: int, big: int, raw: int) -> tuple[int, int]:
+        """(little, big) payload integers with ``raw`` written into this signal."""
+        v = (raw & self.mask) << self.shift
+        clear = ~(self.mask << self.shift)
+        if self.big_endian:
+            return little, (big & clear) | v
+        return (little & clear) | v, big
+
+
+def compile_signal(signal: Signal, dlc: int) -> SignalSpec:
+    """Shift/mask form of a cantools signal in a ``dlc``-byte message."""
+    start = int(signal.start)
+    length = int(signal.length)
+    big = signal.byte_order == "big_endian"
+    if big:
+        # DBC big-endian start bit is the MSB in "sawtooth" numbering; go to a linear
+        # MSB-first bit index, then to a shift from the right of the big-endian integer.
+        msb_linear = 8 * (start // 8) + (7 - start % 8)
+        lsb_linear = msb_linear + length - 1
+        shift = 8 * dlc - 1 - lsb_linear
+        first, last = msb_linear // 8, lsb_linear // 8
+    else:
+        shift = start
+        first, last = start // 8, (start + length - 1) // 8
+    return SignalSpec(
+        name=str(signal.name), shift=shift, length=length, big_endian=big,
+        signed=bool(signal.is_signed), scale=float(signal.scale), offset=float(signal.offset),
+        start_byte=first, end_byte=last + 1,
+    )
+
+
+@dataclass(slots=True, frozen=True)
+class WheelSignals:
+    """Names of the message and its signals in the DBC (configuration)."""
+
+    message: str = "REAR_WHEEL_TICKS"
+    left_ticks: str = "RL_TICKS"
+    right_ticks: str = "RR_TICKS"
+    left_valid: str | None = "RL_VALID"
+    right_valid: str | None = "RR_VALID"
+    left_direction: str | None = "RL_DIR"
+    right_direction: str | None = "RR_DIR"
+    counter: str | None = "ROLLING_COUNTER"
+    checksum: str | None = "CHECKSUM"
+    checksum_kind: str = "sum8-id"
+
+
+@dataclass(slots=True, frozen=True)
+class WheelReading:
+    """One accepted frame: raw cumulative counts, tick deltas since the previous frame (0 when
+    ``valid`` is false), the rolling counter (-1 without one) and its steps since the last
+    accepted frame."""
+
+    counter: int
+    left_ticks: int
+    right_ticks: int
+    left_delta: int
+    right_delta: int
+    valid: bool
+
+
+class WheelCodec:
+    """Decoder/encoder of the wheel-tick message, compiled from a DBC."""
+
+    def __init__(self, dbc: str | Path | None = None, signals: WheelSignals | None = None) -> None:
+        from cantools.database.can import Database
+
+        self.signals = sig = signals or WheelSignals()
+        path = Path(dbc) if dbc is not None else default_dbc_path()
+        db = Database()
+        db.add_dbc_file(str(path))
+        msg = db.get_message_by_name(sig.message)
+        self.frame_id: int = int(msg.frame_id)
+        self.is_extended: bool = bool(msg.is_extended_frame)
+        self.dlc: int = int(msg.length)
+        self.cycle_time_s: float = (msg.cycle_time or 10) / 1000.0
+        by_name = {s.name: s for s in msg.signals}
+
+        def spec(name: str | None) -> SignalSpec | None:
+            if name is None:
+                return None
+            if name not in by_name:
+                raise ValueError(f"DBC {path} message {sig.message} has no signal {name!r}")
+            return compile_signal(by_name[name], self.dlc)
+
+        left, right = spec(sig.left_ticks), spec(sig.right_ticks)
+        assert left is not None and right is not None
+        self.left, self.right = left, right
+        self.left_valid, self.right_valid = spec(sig.left_valid), spec(sig.right_valid)
+        self.left_dir, self.right_dir = spec(sig.left_direction), spec(sig.right_direction)
+        self.counter = spec(sig.counter)
+        self.checksum = spec(sig.checksum)
+        if sig.checksum_kind not in ("sum8-id", "xor8", "none"):
+            raise ValueError(f"unknown checksum kind {sig.checksum_kind!r}")
+        self._ck_kind = sig.checksum_kind if self.checksum is not None else "none"
+        if self._ck_kind != "none" and self.checksum is not None:
+            if self.checksum.length != 8 or self.checksum.shift % 8:
+                raise ValueError("checksum signal must be one whole byte")
+            self._ck_byte = (self.checksum.shift // 8 if not self.checksum.big_endian
+                             else self.dlc - 1 - self.checksum.shift // 8)
+        else:
+            self._ck_byte = -1
+        self._id_sum = (self.frame_id & 0xFF) + ((self.frame_id >> 8) & 0xFF) + (
+            (self.frame_id >> 16) & 0xFF) + ((self.frame_id >> 24) & 0xFF)
+        self.tick_modulus = 1 << left.length
+        self.counter_modulus = 1 << self.counter.length if self.counter else 0
+        self.scale = left.scale
+        self.stats = CodecStats()
+        self._prev: tuple[int, int, int] | None = None  # counter, left raw, right raw
+
+    # -- checksums ----------------------------------------------------------------------------
+
+    def _checksum(self, data: bytes) -> int:
+        i = self._ck_byte
+        if self._ck_kind == "sum8-id":
+            return 0xFF ^ ((sum(data) - data[i] + self._id_sum) & 0xFF)
+        acc = 0
+        for j, b in enumerate(data):
+            if j != i:
+                acc ^= b
+        return acc
+
+    # -- decoding -----------------------------------------------------------------------------
+
+    def reset(self) -> None:
+        self._prev = None
+
+    def feed(self, frames: Iterable[tuple[int, bytes]]) -> list[WheelReading]:
+        """Readings for (arbitration id, payload) frames; other identifiers are ignored."""
+        out = []
+        for fid, data in frames:
+            r = self.feed_frame(fid, data)
+            if r is not None:
+                out.append(r)
+        return out
+
+    def feed_frame(self, arbitration_id: int, data: bytes) -> WheelReading | None:
+        """The reading of one frame, or None when it is not ours or fails its checksum."""
+        if arbitration_id != self.frame_id:
+            return None
+        st = self.stats
+        st.bytes += len(data)
+        if len(data) != self.dlc:
+            st.checksum_failures += 1
+            self._prev = None
+            return None
+        if self._ck_byte >= 0 and self._checksum(data) != data[self._ck_byte]:
+            st.checksum_failures += 1
+            self._prev = None
+            return None
+        little = int.from_bytes(data, "little")
+        big = int.from_bytes(data, "big")
+        st.frames += 1
+        lt = self.left.raw(little, big)
+        rt = self.right.raw(little, big)
+        c = self.counter.raw(little, big) if self.counter else -1
+        ok = True
+        for s in (self.left_valid, self.right_valid):
+            if s is not None and s.raw(little, big) == 0:
+                ok = False
+        for s in (self.left_dir, self.right_dir):
+            if s is not None and s.raw(little, big) == DIRECTION_INVALID:
+                ok = False
+        if not ok:
+            st.invalid_flags += 1
+            self._prev = None
+            return WheelReading(c, lt, rt, 0, 0, False)
+        prev = self._prev
+        self._prev = (c, lt, rt)
+        if prev is None:
+            return WheelReading(c, lt, rt, 0, 0, False)
+        if self.counter is not None and (c - prev[0]) % self.counter_modulus != 1:
+            st.counter_gaps += 1
+            return WheelReading(c, lt, rt, 0, 0, False)
+        mod = self.tick_modulus
+        half = mod >> 1
+        dl = (lt - prev[1]) % mod
+        dr = (rt - prev[2]) % mod
+        if dl >= half:
+            dl -= mod
+        if dr >= half:
+            dr -= mod
+        return WheelReading(c, lt, rt, dl, dr, True)
+
+    # -- encoding -----------------------------------------------------------------------------
+
+    def encode(self, counter: int, left_ticks: int, right_ticks: int, left_valid: bool = True,
+               right_valid: bool = True, left_direction: int = 1,
+               right_direction: int = 1) -> bytes:
+        """The payload for these values (ticks taken modulo 2^N); checksum filled in."""
+        little = big = 0
+        fields: list[tuple[SignalSpec | None, int]] = [
+            (self.left, left_ticks), (self.right, right_ticks),
+            (self.left_valid, int(left_valid)), (self.right_valid, int(right_valid)),
+            (self.left_dir, left_direction), (self.right_dir, right_direction),
+            (self.counter, counter),
+        ]
+        for spec, raw in fields:
+            if spec is not None:
+                little, big = spec.insert(little, big, raw)
+        # merge the two views (each signal lives in one of them)
+        data = bytearray(a | b for a, b in zip(little.to_bytes(self.dlc, "little"),
+                                               big.to_bytes(self.dlc, "big"), strict=True))
+        if self._ck_byte >= 0:
+            data[self._ck_byte] = self._checksum(bytes(data))
+        return bytes(data)
