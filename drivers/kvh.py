@@ -168,9 +168,10 @@ class DspAsciiCodec:
                 out.append(KvhReading(mode, value, delta, valid))
         return out
 
-    def encode(self, value: float, valid: bool = True, mode: KvhMode | str | None = None) -> bytes:
+    def encode(self, value: float, valid: bool = True, mode: KvhMode | str | None = None,
+               counter: int = 0) -> bytes:
         """One line; ``value`` in SI for ``mode`` (rad/s or rad; integrated angle wrapped
-        into [0, 360) degrees)."""
+        into [0, 360) degrees). ``counter`` is unused (lines carry none)."""
         md = KvhMode(mode) if mode is not None else self.mode
         deg = value / _DEG
         if md is KvhMode.ANGLE:
