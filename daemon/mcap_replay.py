@@ -1,0 +1,112 @@
+"""Replay an aided-ins MCAP recording through the pipeline, and check it against the poses the
+daemon published.
+
+The recording holds the samples in the order the fusion thread took them (``/samples``), the
+other inputs of that thread in place (``/clock``: the UTC offset, ``/set_pose``), the pipeline
+configuration (metadata ``config``) and the published poses. Feeding the same inputs in the
+same order to a :class:`daemon.navcore.NavCore` built from the same configuration gives the
+same poses, byte for byte, UTC included. A pose the service published out of band (the
+``lost`` notice, which depends on the wall clock) only advances the sequence number.
+"""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from daemon.config import Config, config_from_dict
+from daemon.mcap_read import read_recording
+from daemon.navcore import NavCore, make_pipeline
+from daemon.pose_json import encode_pose
+from daemon.sample_codec import decode_sample
+from daemon.zenoh_io import parse_set_pose
+from fusion.measurements import Estimate
+
+
+class RecordingError(ValueError):
+    """Not an aided-ins recording, or one without what replay needs."""
+
+
+@dataclass(slots=True)
+class ReplayResult:
+    estimates: list[Estimate] = field(default_factory=list)
+    poses: list[bytes] = field(default_factory=list)  # the JSON replay produced
+    recorded: list[bytes] = field(default_factory=list)  # the JSON the daemon published
+    samples: int = 0
+    complete: bool = True  # every file ended with its footer
+
+    @property
+    def identical(self) -> bool:
+        return self.poses == self.recorded
+
+    def first_difference(self) -> int | None:
+        for i, (a, b) in enumerate(zip(self.poses, self.recorded, strict=False)):
+            if a != b:
+                return i
+        if len(self.poses) != len(self.recorded):
+            return min(len(self.poses), len(self.recorded))
+        return None
+
+
+def recording_files(paths: Sequence[Path]) -> list[Path]:
+    """Files in recording order: a directory means every ``*.mcap`` in it, sorted by name."""
+    out: list[Path] = []
+    for p in paths:
+        if p.is_dir():
+            out.extend(sorted(p.glob("*.mcap")))
+        else:
+            out.append(p)
+    if not out:
+        raise RecordingError("no .mcap files given")
+    return out
+
+
+def config_of(metadata: dict[str, str], source: str) -> Config:
+    text = metadata.get("config")
+    if text is None:
+        raise RecordingError(f"{source}: no aided-ins configuration in the metadata")
+    try:
+        return config_from_dict(tomllib.loads(text), f"{source} (recorded configuration)")
+    except tomllib.TOMLDecodeError as exc:
+        raise RecordingError(f"{source}: recorded configuration is not TOML: {exc}") from exc
+
+
+def replay_recording(paths: Iterable[Path]) -> ReplayResult:
+    files = recording_files(list(paths))
+    result = ReplayResult()
+    core: NavCore | None = None
+    prefix = ""
+    seq = 0
+    utc_offset = 0.0
+    for path in files:
+        rec = read_recording(path)
+        result.complete &= rec.complete
+        if core is None:
+            cfg = config_of(rec.metadata, str(path))
+            core = NavCore(cfg, make_pipeline(cfg))
+            prefix = cfg.zenoh.prefix.rstrip("/")
+        pose_topic = f"{prefix}/pose"
+        for m in rec.messages:
+            if m.topic == "/samples":
+                result.samples += 1
+                for est in core.push(decode_sample(m.data)):
+                    result.estimates.append(est)
+                    result.poses.append(encode_pose(est, seq, utc_offset))
+                    seq += 1
+            elif m.topic == "/clock":
+                utc_offset = float(json.loads(m.data)["utc_offset_s"])
+            elif m.topic == "/set_pose":
+                core.set_pose(parse_set_pose(m.data))
+            elif m.topic == pose_topic:
+                if json.loads(m.data).get("state") == "lost":
+                    seq += 1  # the out-of-band lost notice
+                else:
+                    result.recorded.append(m.data)
+    if not rec.complete and len(result.poses) > len(result.recorded):
+        # A torn file: the last poses computed may not have reached the disk.
+        del result.poses[len(result.recorded):]
+        del result.estimates[len(result.recorded):]
+    return result

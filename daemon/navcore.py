@@ -1,0 +1,184 @@
+"""The fusion thread's work without the thread: samples in, poses to publish out.
+
+``NavCore`` is deterministic: the same sequence of calls gives the same poses, bit for bit. The
+service calls it from its fusion thread; replay calls it with the samples a recording holds in
+the order the fusion thread took them, and so reproduces the published poses exactly.
+
+Health is judged on the *data* clock (the newest IMU sample time), not the wall clock, so it
+replays too: an aiding sensor that has given nothing for ``aiding_timeout_s`` of IMU time, or
+only invalid samples, makes a navigating solution *degraded* and the status names it. ``lost``
+(no IMU at all) needs the wall clock and is the service's call.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field, replace
+from typing import Any, Protocol
+
+from daemon.config import Config
+from daemon.zenoh_io import SetPose
+from fusion.measurements import Estimate, ImuSample, NavState, WheelSample, YawGyroSample
+
+log = logging.getLogger(__name__)
+
+Sample = ImuSample | YawGyroSample | WheelSample
+
+
+class PipelineLike(Protocol):
+    def push_imu(self, sample: ImuSample) -> Any: ...
+    def push_yaw_gyro(self, sample: YawGyroSample) -> Any: ...
+    def push_wheels(self, sample: WheelSample) -> Any: ...
+
+
+def make_pipeline(cfg: Config) -> PipelineLike:
+    """The INS pipeline (fusion.pipeline) configured from the daemon configuration."""
+    from daemon.pipeline_factory import pipeline_from_config
+
+    return pipeline_from_config(cfg)
+
+
+def _estimates(out: Any) -> list[Estimate]:
+    # The pipeline returns an Estimate, None, or a sequence of them.
+    if out is None:
+        return []
+    if isinstance(out, Estimate):
+        return [out]
+    return list(out)
+
+
+@dataclass(slots=True)
+class AidingHealth:
+    """One aiding sensor as the fusion thread sees it."""
+
+    name: str
+    enabled: bool
+    timeout_s: float
+    last_t: float = -math.inf
+    last_valid_t: float = -math.inf
+    samples: int = 0
+    invalid: int = 0
+
+    def problem(self, now_t: float) -> str | None:
+        if not self.enabled:
+            return None
+        if now_t - self.last_t > self.timeout_s:
+            return "silent"
+        if now_t - self.last_valid_t > self.timeout_s:
+            return "invalid"
+        return None
+
+
+@dataclass(slots=True)
+class CoreCounters:
+    imu: int = 0
+    yaw_gyro: int = 0
+    wheels: int = 0
+    estimates: int = 0
+    published: int = 0
+    out_of_order: int = 0
+    set_pose: int = 0
+
+
+@dataclass(slots=True)
+class NavCore:
+    cfg: Config
+    pipeline: PipelineLike
+    aiding_timeout_s: float = 0.25
+    counters: CoreCounters = field(default_factory=CoreCounters)
+    state: NavState = NavState.INITIALIZING
+    problems: dict[str, str] = field(default_factory=dict)
+    last_estimate: Estimate | None = None
+    last_imu_t: float = -math.inf
+    _yaw: AidingHealth = field(init=False)
+    _wheels: AidingHealth = field(init=False)
+    _period_s: float = field(init=False)
+    _next_pub_t: float = field(init=False, default=-math.inf)
+
+    def __post_init__(self) -> None:
+        d = self.cfg.devices
+        self._yaw = AidingHealth("yaw_gyro", d.yaw_gyro.enabled, self.aiding_timeout_s)
+        self._wheels = AidingHealth("wheels", d.wheels.enabled, self.aiding_timeout_s)
+        rate = self.cfg.zenoh.pose_rate_hz
+        self._period_s = 1.0 / rate if rate > 0 else 0.0
+
+    # ---- inputs ----------------------------------------------------------------------------
+    def push(self, sample: Sample) -> list[Estimate]:
+        """Feed one sample; returns the estimates to publish now (state filled in)."""
+        if isinstance(sample, ImuSample):
+            return self._imu(sample)
+        if isinstance(sample, YawGyroSample):
+            self.counters.yaw_gyro += 1
+            self._note(self._yaw, sample.t, sample.valid)
+            return self._publishable(_estimates(self.pipeline.push_yaw_gyro(sample)))
+        self.counters.wheels += 1
+        self._note(self._wheels, sample.t, sample.valid)
+        return self._publishable(_estimates(self.pipeline.push_wheels(sample)))
+
+    def push_many(self, samples: Iterable[Sample]) -> list[Estimate]:
+        out: list[Estimate] = []
+        for s in samples:
+            out.extend(self.push(s))
+        return out
+
+    def set_pose(self, request: SetPose) -> bool:
+        """Hand a set_pose request to the pipeline; False if it cannot take one."""
+        self.counters.set_pose += 1
+        setter = getattr(self.pipeline, "set_pose", None)
+        if setter is None:
+            log.warning("the pipeline does not take set_pose; ignored")
+            return False
+        if request.heading_deg is None:
+            log.warning("set_pose without heading_deg: the pipeline only takes a heading")
+            return False
+        setter(math.radians(request.heading_deg))
+        return True
+
+    # ---- internals -------------------------------------------------------------------------
+    def _note(self, h: AidingHealth, t: float, valid: bool) -> None:
+        h.samples += 1
+        h.last_t = max(h.last_t, t)
+        if valid:
+            h.last_valid_t = max(h.last_valid_t, t)
+        else:
+            h.invalid += 1
+
+    def _imu(self, sample: ImuSample) -> list[Estimate]:
+        self.counters.imu += 1
+        if sample.t < self.last_imu_t:
+            self.counters.out_of_order += 1
+        self.last_imu_t = max(self.last_imu_t, sample.t)
+        now = self.last_imu_t
+        problems = {}
+        for h in (self._yaw, self._wheels):
+            p = h.problem(now)
+            if p is not None:
+                problems[h.name] = p
+        self.problems = problems
+        out = self._publishable(_estimates(self.pipeline.push_imu(sample)))
+        if not out and self.last_estimate is None:
+            # Nothing published yet: the pipeline's own state (initializing, aligning).
+            self.state = NavState(getattr(self.pipeline, "state", NavState.INITIALIZING))
+        return out
+
+    def _publishable(self, estimates: list[Estimate]) -> list[Estimate]:
+        out: list[Estimate] = []
+        for est in estimates:
+            self.counters.estimates += 1
+            state = est.state
+            if state is NavState.NAVIGATING and self.problems:
+                state = NavState.DEGRADED
+            if state is not est.state:
+                est = replace(est, state=state)
+            self.state = state
+            self.last_estimate = est
+            if self._period_s == 0.0 or est.t >= self._next_pub_t - 1e-9:
+                # Keep a fixed grid so the rate does not creep with sample jitter.
+                if self._period_s:
+                    grid = math.floor(est.t / self._period_s + 1e-6) + 1
+                    self._next_pub_t = grid * self._period_s
+                out.append(est)
+        self.counters.published += len(out)
+        return out

@@ -1,0 +1,76 @@
+"""NavCore: the fusion thread's logic on the real pipeline with synthetic stationary samples."""
+
+from __future__ import annotations
+
+from daemon.config import Config, config_from_dict
+from daemon.navcore import NavCore, make_pipeline
+from fusion.measurements import ImuSample, NavState, WheelSample, YawGyroSample
+
+
+def _cfg(rate_hz: float = 50.0) -> Config:
+    return config_from_dict({"version": 1, "fusion": {"alignment_s": 2.0,
+                                                       "mcra": {"enabled": False}},
+                             "zenoh": {"pose_rate_hz": rate_hz}})
+
+
+def _run(core: NavCore, seconds: float, *, yaw: str = "ok", wheels: str = "ok",
+         t0: float = 100.0) -> list[tuple[float, NavState, dict[str, str]]]:
+    """Feed 200 Hz IMU and 100 Hz aiding; ``yaw``/``wheels``: ok, silent or invalid."""
+    trace = []
+    for k in range(int(seconds * 200)):
+        t = t0 + k / 200
+        core.push(ImuSample(t, 0.0, 0.0, -9.78, 0.0, 0.0, 0.0))
+        if k % 2 == 0:
+            if yaw != "silent":
+                core.push(YawGyroSample(t, 0.0, yaw == "ok"))
+            if wheels != "silent":
+                core.push(WheelSample(t, 0.0, 0.0, wheels == "ok"))
+        trace.append((t, core.state, dict(core.problems)))
+    return trace
+
+
+def test_states_align_navigate_degrade_recover() -> None:
+    core = NavCore(_cfg(), make_pipeline(_cfg()))
+    trace = _run(core, 4.0)
+    assert trace[10][1] is NavState.ALIGNING
+    assert trace[-1][1] is NavState.NAVIGATING
+    trace = _run(core, 1.0, wheels="silent", t0=104.0)
+    assert trace[-1][1] is NavState.DEGRADED and trace[-1][2] == {"wheels": "silent"}
+    # Not degraded within the first ~0.25 s of silence (the timeout), degraded after it.
+    assert trace[20][1] is NavState.NAVIGATING
+    trace = _run(core, 1.0, yaw="invalid", t0=105.0)
+    assert trace[-1][1] is NavState.DEGRADED and trace[-1][2] == {"yaw_gyro": "invalid"}
+    trace = _run(core, 1.0, t0=106.0)
+    assert trace[-1][1] is NavState.NAVIGATING and trace[-1][2] == {}
+
+
+def test_publication_rate_is_decimated_on_a_grid() -> None:
+    core = NavCore(_cfg(50.0), make_pipeline(_cfg(50.0)))
+    times = []
+    for k in range(200 * 6):
+        t = 100 + k / 200
+        for est in core.push(ImuSample(t, 0.0, 0.0, -9.78, 0.0, 0.0, 0.0)):
+            times.append(est.t)
+        if k % 2 == 0:
+            core.push(YawGyroSample(t, 0.0, True))
+            core.push(WheelSample(t, 0.0, 0.0, True))
+    assert times, "nothing published"
+    span = times[-1] - times[0]
+    assert abs((len(times) - 1) / span - 50.0) < 0.5
+    steps = {round(b - a, 6) for a, b in zip(times, times[1:], strict=False)}
+    assert steps == {0.02}
+
+
+def test_same_input_same_output() -> None:
+    outs = []
+    for _ in range(2):
+        core = NavCore(_cfg(0.0), make_pipeline(_cfg(0.0)))
+        est = []
+        for k in range(200 * 4):
+            t = 50 + k / 200
+            est += core.push(ImuSample(t, 0.01 * (k % 7), 0.0, -9.78, 1e-4 * (k % 3), 0.0, 0.0))
+            if k % 2:
+                est += core.push(WheelSample(t, 0.1, 0.1, True))
+        outs.append(est)
+    assert len(outs[0]) > 100
+    assert outs[0] == outs[1]
