@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 from daemon.config import Config, config_from_dict
 from daemon.navcore import NavCore, make_pipeline
 from fusion.measurements import ImuSample, NavState, WheelSample, YawGyroSample
@@ -57,7 +59,7 @@ def test_publication_rate_is_decimated_on_a_grid() -> None:
     assert times, "nothing published"
     span = times[-1] - times[0]
     assert abs((len(times) - 1) / span - 50.0) < 0.5
-    steps = {round(b - a, 6) for a, b in zip(times, times[1:], strict=False)}
+    steps = {round(b - a, 6) for a, b in itertools.pairwise(times)}
     assert steps == {0.02}
 
 
