@@ -1,0 +1,55 @@
+"""``aided-ins simulate --scenario NAME --seed N --out DIR``: write a simulated dataset."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+NAME = "simulate"
+HELP = "simulate a truck run (ground truth and sensor data with errors) into a dataset directory"
+
+_SCENARIOS = ("ntu-loop", "stationary", "straight")  # fusion.sim.SCENARIOS, kept light here
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", default="ntu-loop", choices=_SCENARIOS,
+                        help="run to simulate (default: ntu-loop)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    parser.add_argument("--out", type=Path, required=True, help="dataset directory to write")
+    parser.add_argument("--duration", type=float, default=None, metavar="S",
+                        help="length of the stationary scenario in seconds (default 600)")
+    parser.add_argument("--clean", action="store_true",
+                        help="no sensor errors at all (wheels stay tick-quantised)")
+    parser.add_argument("--quiet", action="store_true", help="no progress display")
+
+
+def run(args: argparse.Namespace) -> int:
+    from daemon.dataset_files import write_dataset
+    from daemon.progress import Progress
+    from fusion.sim import SCENARIOS, SensorErrors, simulate
+
+    if args.scenario not in SCENARIOS:
+        print(f"aided-ins simulate: unknown scenario {args.scenario!r}", file=sys.stderr)
+        return 64
+    if args.duration is not None and (args.scenario != "stationary" or args.duration <= 0):
+        print("aided-ins simulate: --duration needs --scenario stationary and a positive value",
+              file=sys.stderr)
+        return 64
+    progress = Progress(f"simulate {args.scenario}", 100.0, unit="%", enabled=not args.quiet)
+    errors = SensorErrors.none() if args.clean else None
+    sim = simulate(args.scenario, seed=args.seed, errors=errors, duration_s=args.duration,
+                   progress=lambda fraction: progress.update(90.0 * fraction, "generating"))
+    try:
+        write_dataset(args.out, sim.dataset)
+    except OSError as exc:
+        progress.close()
+        print(f"aided-ins simulate: cannot write {args.out}: {exc.strerror}", file=sys.stderr)
+        return 73  # EX_CANTCREAT
+    progress.update(100.0, "written")
+    progress.close()
+    ds = sim.dataset
+    print(f"{args.out}: {ds.imu.shape[0]} IMU, {ds.yaw_gyro.shape[0]} yaw-gyro, "
+          f"{ds.wheels.shape[0]} wheel samples over {ds.imu[-1, 0]:.1f} s "
+          f"(scenario {args.scenario}, seed {args.seed})")
+    return 0
