@@ -93,7 +93,7 @@ class McraParams:
         "min": 1, "doc": "L: frames between resets of the temporary minimum (eqs. 5-6)."})
     delta: float = field(default=2.9, metadata={
         "gt": 1.0, "doc": "δ: presence threshold on the power ratio S/S_min (eq. 8)."})
-    low_cut_hz: float = field(default=0.5, metadata={
+    low_cut_hz: float = field(default=1.0, metadata={
         "min": 0.0, "doc": "Below this the gain is one and a causal baseline is kept (0: off)."})
     floor: float = field(default=0.1, metadata={
         "min": 0.0, "max": 1.0, "doc": "Spectral floor: smallest gain of a bin (1: no change)."})
@@ -431,10 +431,12 @@ class Mcra:
         S, Smin, Stmp = self._S, self._Smin, self._Stmp
         first = self._frames == 0
         if first:
-            S[:] = Sf
-            Smin[:] = Sf
-            Stmp[:] = Sf
-            self._lam[:] = P
+            # The first frame is half padding (the stream starts at its centre), so it holds
+            # half the power of a full frame: double it to initialise the statistics.
+            np.multiply(Sf, 2.0, out=S)
+            Smin[:] = S
+            Stmp[:] = S
+            np.multiply(P, 2.0, out=self._lam)
         else:
             a_s = self.alpha_s
             S *= a_s
@@ -459,7 +461,11 @@ class Mcra:
         else:
             # Magnitude subtraction |Y| - sqrt(λ(l)) as a gain, with the spectral floor. λ(l) is
             # estimated from the frames before this one, so a transient does not remove itself.
-            np.divide(self._lam, np.maximum(P, _TINY), out=G)
+            # (P is bounded below so that λ/P stays finite; such bins go to the floor anyway.)
+            np.multiply(self._lam, 1e-12, out=G)
+            G += _TINY
+            np.maximum(G, P, out=G)
+            np.divide(self._lam, G, out=G)
             np.sqrt(G, out=G)
             np.subtract(1.0, G, out=G)
             np.maximum(G, self.params.floor, out=G)

@@ -238,8 +238,9 @@ def test_diagnostics_shapes_and_cutoff() -> None:
     mcra.push(_SIGNAL)
     assert mcra.noise_power.shape == mcra.presence.shape == (351, 3)
     assert mcra.frequencies_hz[1] == pytest.approx(200 / 700)
-    assert mcra.cutoff_bins == 2  # 0 and 0.286 Hz are below 0.5 Hz
-    assert np.all(mcra.gain[:2] == 1.0)
+    assert mcra.cutoff_bins == 4  # 0, 0.286, 0.571 and 0.857 Hz are below 1 Hz
+    assert np.all(mcra.gain[:4] == 1.0)
+    assert not np.all(mcra.gain[4:] == 1.0)
     assert np.all((mcra.presence >= 0) & (mcra.presence <= 1))
 
 

@@ -1,0 +1,94 @@
+"""``aided-ins plot FIGURE ...``: PNG figures, one sub-command per kind of figure.
+
+Each kind is a function ``_add_<kind>(subparsers)`` in ``_KINDS`` that declares its arguments and
+sets ``plot`` to its runner; the figure code itself lives in its own module
+(``daemon/figures_<kind>.py``), imported only when that figure is drawn.
+
+- ``plot mcra DIR --out OUT``: the paper's Figs. 1-2 (stationary spectrum with the MCRA noise
+  estimate; raw and reduced acceleration) and the presence probability, from a dataset directory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+NAME = "plot"
+HELP = "draw figures (PNG) from a dataset directory or a run"
+
+EX_DATAERR = 65
+EX_USAGE = 64
+EX_CANTCREAT = 73
+
+
+def _add_mcra(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "mcra", help="MCRA noise reduction figures (paper Figs. 1-2) from a dataset directory",
+        description="Write mcra_spectrum.png (stationary spectrum and noise estimate), "
+                    "mcra_acceleration.png (raw and reduced) and mcra_presence.png into OUT.")
+    p.add_argument("dataset", type=Path, metavar="DIR", help="dataset directory (imu.csv, ...)")
+    p.add_argument("--out", type=Path, required=True, metavar="OUT",
+                   help="directory for the PNG files (created if missing)")
+    p.add_argument("--axis", choices=("x", "y", "z"), default="x",
+                   help="accelerometer axis to draw (default x, as in the paper)")
+    p.add_argument("--frame-len", type=int, default=None, metavar="N",
+                   help="frame length N (hop N/2, time constants rescaled); default 700")
+    p.add_argument("--delta", type=float, default=None, help="presence threshold δ")
+    p.add_argument("--low-cut-hz", type=float, default=None,
+                   help="low-band protection cut-off in Hz (0 turns it off)")
+    p.add_argument("--floor", type=float, default=None, help="spectral floor (gain >= floor)")
+    p.set_defaults(plot=_run_mcra)
+
+
+def _run_mcra(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from daemon.dataset_files import DatasetError, read_dataset
+    from daemon.figures_mcra import make_figures
+    from fusion.mcra import McraParams
+
+    try:
+        params = McraParams()
+        if args.frame_len is not None:
+            params = McraParams.with_frame(args.frame_len, params)
+        changes = {k: v for k, v in (("delta", args.delta), ("low_cut_hz", args.low_cut_hz),
+                                     ("floor", args.floor)) if v is not None}
+        params = replace(params, **changes)
+    except ValueError as exc:
+        print(f"aided-ins plot mcra: {exc}", file=sys.stderr)
+        return EX_USAGE
+    try:
+        dataset = read_dataset(args.dataset)
+    except DatasetError as exc:
+        print(f"aided-ins plot mcra: {exc}", file=sys.stderr)
+        return EX_DATAERR
+    try:
+        paths = make_figures(dataset, args.out, params, args.axis)
+    except ValueError as exc:
+        print(f"aided-ins plot mcra: {args.dataset}: {exc}", file=sys.stderr)
+        return EX_DATAERR
+    except OSError as exc:
+        print(f"aided-ins plot mcra: cannot write {args.out}: {exc}", file=sys.stderr)
+        return EX_CANTCREAT
+    for path in paths:
+        print(path)
+    return 0
+
+
+# One entry per kind of figure (add ``_add_run`` etc. here).
+_KINDS: tuple[Callable[[argparse._SubParsersAction[argparse.ArgumentParser]], None], ...] = (
+    _add_mcra,
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="figure", metavar="FIGURE", required=True)
+    for add in _KINDS:
+        add(sub)
+
+
+def run(args: argparse.Namespace) -> int:
+    handler: Callable[[argparse.Namespace], int] = args.plot
+    return handler(args)
