@@ -143,7 +143,12 @@ class DspAsciiCodec:
                 st.dropped_bytes += len(line) + 1
                 self._chain.reset()
                 continue
-            m = match(line) if len(line) <= _MAX_LINE else None
+            if len(line) > _MAX_LINE:
+                st.resyncs += 1
+                st.dropped_bytes += len(line) + 1
+                self._chain.reset()
+                continue
+            m = match(line)
             if m is None:
                 if line.strip(b" \t\0\r"):
                     st.checksum_failures += 1

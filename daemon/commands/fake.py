@@ -1,0 +1,127 @@
+"""``aided-ins fake dmars|kvh|wheels --link PATH``: a fake device on a pseudo-terminal.
+
+For the bench: the fake's bytes come from the truck simulator's ``--scenario`` (or a synthetic
+drive with ``--synthetic``), paced in real time or ``--speed`` times faster, with faults on
+demand. ``PATH`` becomes a symlink to the pseudo-terminal (for ``wheels``: a fake SLCAN adapter
+that python-can's ``slcan`` interface opens). Runs until interrupted or ``--duration``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from types import FrameType
+
+NAME = "fake"
+HELP = "run a fake DMARS-I, KVH DSP-5000 or CAN wheel node on a pseudo-terminal"
+
+EX_USAGE = 64
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("device", choices=["dmars", "kvh", "wheels"])
+    parser.add_argument("--link", required=True, help="symlink to create for the pty")
+    parser.add_argument("--speed", type=float, default=1.0, help="time factor (default 1)")
+    parser.add_argument("--seed", type=int, default=0, help="simulator and fault seed")
+    parser.add_argument("--scenario", default="ntu-loop", help="simulator scenario")
+    parser.add_argument("--synthetic", action="store_true",
+                        help="a synthetic drive instead of the simulator")
+    parser.add_argument("--preset", default=None,
+                        help="dmars: dmars-19|kvh-format-a; kvh: dsp-ascii|dsp-binary")
+    parser.add_argument("--mode", default="R", choices=["R", "A", "P"],
+                        help="KVH mode at power-up (the host may command another)")
+    parser.add_argument("--mounting", default="0,0,0", metavar="ROLL,PITCH,YAW",
+                        help="device mounting in degrees (device -> vehicle, ZYX)")
+    parser.add_argument("--dbc", default=None, help="wheels: DBC file (default: shipped)")
+    parser.add_argument("--duration", type=float, default=0.0,
+                        help="stop after this many seconds (0: run until interrupted)")
+    parser.add_argument("--no-loop", action="store_true", help="stop at the end of the stream")
+    g = parser.add_argument_group("faults")
+    g.add_argument("--corrupt-rate", type=float, default=0.0, help="per byte")
+    g.add_argument("--drop-rate", type=float, default=0.0, help="per byte")
+    g.add_argument("--garbage-per-s", type=float, default=0.0, help="bursts per second")
+    g.add_argument("--garbage-max-bytes", type=int, default=64)
+    g.add_argument("--stall-every", type=float, default=0.0, help="seconds between stalls")
+    g.add_argument("--stall-for", type=float, default=0.5, help="stall length, s")
+    g.add_argument("--vanish-every", type=float, default=0.0,
+                   help="seconds between disappearances of the pty and its link")
+    g.add_argument("--vanish-for", type=float, default=1.0, help="absence length, s")
+    g.add_argument("--invalid-rate", type=float, default=0.0, help="per sample")
+    g.add_argument("--counter-jump-rate", type=float, default=0.0, help="per sample")
+    g.add_argument("--counter-jump", type=int, default=1000, help="DMARS jump size, ticks")
+
+
+def run(args: argparse.Namespace) -> int:
+    from drivers.fake_base import FakeSource, Faults, PacedRunner
+    from drivers.mounting import Mounting
+    from drivers.pty_link import PtyLink
+    from drivers.streams import from_simulator, resample, synthetic
+
+    try:
+        roll, pitch, yaw = (float(x) for x in args.mounting.split(","))
+    except ValueError:
+        print("--mounting wants ROLL,PITCH,YAW in degrees", file=sys.stderr)
+        return EX_USAGE
+    if args.speed <= 0:
+        print("--speed must be positive", file=sys.stderr)
+        return EX_USAGE
+    faults = Faults(
+        corrupt_rate=args.corrupt_rate, drop_rate=args.drop_rate,
+        garbage_per_s=args.garbage_per_s, garbage_max_bytes=args.garbage_max_bytes,
+        stall_every_s=args.stall_every, stall_s=args.stall_for,
+        vanish_every_s=args.vanish_every, vanish_s=args.vanish_for,
+        invalid_rate=args.invalid_rate, counter_jump_rate=args.counter_jump_rate,
+        counter_jump=args.counter_jump,
+    )
+    mounting = Mounting(roll, pitch, yaw)
+    streams = synthetic(seed=args.seed) if args.synthetic else from_simulator(args.scenario,
+                                                                               args.seed)
+    source: FakeSource
+    try:
+        if args.device == "dmars":
+            from drivers.fake_dmars import FakeDmars
+
+            source = FakeDmars(streams.imu, preset=args.preset or "dmars-19", mounting=mounting,
+                               faults=faults, seed=args.seed)
+        elif args.device == "kvh":
+            from drivers.fake_kvh import FakeKvh
+
+            preset = args.preset or "dsp-ascii"
+            yaw_stream = resample(streams.yaw, 1000.0) if preset == "dsp-binary" else streams.yaw
+            source = FakeKvh(yaw_stream, preset=preset, mode=args.mode, mounting=mounting,
+                             faults=faults, seed=args.seed)
+        else:
+            from drivers.fake_wheels import FakeWheels
+
+            source = FakeWheels(streams.ticks, dbc=args.dbc, faults=faults, seed=args.seed)
+    except (ValueError, OSError) as exc:
+        print(f"fake {args.device}: {exc}", file=sys.stderr)
+        return EX_USAGE
+    runner = PacedRunner(source, PtyLink(args.link), speed=args.speed, faults=faults,
+                         seed=args.seed, loop=not args.no_loop)
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    try:
+        runner.start()
+    except OSError as exc:
+        print(f"fake {args.device}: cannot create {args.link}: {exc}", file=sys.stderr)
+        return EX_USAGE
+    print(f"fake {args.device} ({streams.source}) on {args.link} -> {runner.link.slave_name}",
+          file=sys.stderr, flush=True)
+    try:
+        waited = 0.0
+        while not stop.is_set() and not runner.done.is_set():
+            stop.wait(0.1)
+            waited += 0.1
+            if args.duration and waited >= args.duration:
+                break
+    finally:
+        runner.stop()
+    return 0

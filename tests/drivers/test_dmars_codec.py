@@ -1,0 +1,239 @@
+"""DMARS-I ``dmars-19`` and ``kvh-format-a`` frame codec: vectors, properties, bad input."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from drivers.dmars import FrameCodec, ImuReading
+from drivers.layout import DMARS_19, KVH_FORMAT_A, crc32_mpeg2, crc32_mpeg2_rows, get_layout
+
+GYRO_LSB = 90.0 / 2**15 * math.pi / 180.0
+ACCEL_LSB = 19.6 / 2**15
+
+VECTOR = bytes.fromhex("7E 00 00 03 E8 80 00 01 FF FE 00 03 FF FC 00 05 40 00 50")
+FORMAT_A = bytes.fromhex(
+    "FE 81 FF 55 37 A9 6A 6E 38 58 6C 1F B7 5B F8 62 BF 80 3E 78 BB 65 0D 28 3B 0A 37 AC"
+    " 77 3D 00 28 4B FA 34 D8")
+
+PROPS = settings(max_examples=40, deadline=None)
+
+
+def frames(n: int, start: int = 0, seed: int = 0, status: int = 0xC0) -> tuple[bytes, np.ndarray]:
+    """n consecutive frames with random counts; returns the bytes and the counts (n, 6)."""
+    rng = np.random.default_rng(seed)
+    counts = rng.integers(-32768, 32768, (n, 6))
+    codec = FrameCodec()
+    data = codec.encode_block(np.arange(start, start + n), np.full(n, status),
+                              counts[:, :3] * GYRO_LSB, counts[:, 3:] * ACCEL_LSB)
+    return data, counts
+
+
+def decode_all(data: bytes, cuts: list[int] | None = None, preset: str = "dmars-19"
+               ) -> tuple[list[ImuReading], FrameCodec]:
+    codec = FrameCodec(preset)
+    out: list[ImuReading] = []
+    prev = 0
+    for cut in sorted(cuts or []):
+        out += codec.feed(data[prev:cut])
+        prev = cut
+    out += codec.feed(data[prev:])
+    return out, codec
+
+
+def test_vector_encodes_byte_exact() -> None:
+    codec = FrameCodec("dmars-19")
+    got = codec.encode(1000, 0x80, np.array([1, -2, 3]) * GYRO_LSB,
+                       np.array([-4, 5, 16384]) * ACCEL_LSB)
+    assert got == VECTOR
+    assert VECTOR[-1] == 0x50
+
+
+def test_vector_decodes() -> None:
+    # alone the frame has no confirming neighbour; the next frame (counter 1001) confirms it
+    nxt = FrameCodec().encode(1001, 0x80, np.zeros(3), np.zeros(3))
+    out, codec = decode_all(VECTOR + nxt)
+    assert len(out) == 2
+    r = out[0]
+    assert (r.counter, r.status) == (1000, 0x80)
+    assert r.gx == pytest.approx(1 * GYRO_LSB) and r.gy == pytest.approx(-2 * GYRO_LSB)
+    assert r.gz == pytest.approx(3 * GYRO_LSB)
+    assert (r.ax, r.ay) == (pytest.approx(-4 * ACCEL_LSB), pytest.approx(5 * ACCEL_LSB))
+    assert r.az == pytest.approx(9.8)
+    assert not r.valid  # 0x80: initialised but gyro not enabled
+    assert codec.stats.invalid_flags == 2
+
+
+def test_format_a_vector() -> None:
+    assert crc32_mpeg2(FORMAT_A[:32]) == 0x4BFA34D8
+    rows = np.frombuffer(FORMAT_A[:32], np.uint8).reshape(1, 32)
+    assert int(crc32_mpeg2_rows(rows)[0]) == 0x4BFA34D8
+    out, codec = decode_all(FORMAT_A, preset="kvh-format-a")
+    assert len(out) == 1
+    r = out[0]
+    rate = KVH_FORMAT_A.rate_hz
+    assert r.counter == 61 and r.status == 0x77 and r.valid
+    assert r.gx / rate == pytest.approx(2.0e-5, rel=0.02)
+    assert r.gy / rate == pytest.approx(5.2e-5, rel=0.02)
+    assert r.gz / rate == pytest.approx(-1.3e-5, rel=0.02)
+    assert r.ax / 9.80665 == pytest.approx(-1.0019, abs=1e-4)
+    assert r.ay / 9.80665 == pytest.approx(-0.0035, abs=1e-4)
+    assert r.az / 9.80665 == pytest.approx(0.0021, abs=1e-4)
+    # and back: the same 36 bytes
+    again = FrameCodec("kvh-format-a").encode(r.counter, r.status, (r.gx, r.gy, r.gz),
+                                              (r.ax, r.ay, r.az), temperature=40)
+    assert again == FORMAT_A
+
+
+def test_format_a_rejects_bad_crc() -> None:
+    bad = bytearray(FORMAT_A)
+    bad[10] ^= 0x01
+    out, codec = decode_all(bytes(bad) + FORMAT_A, preset="kvh-format-a")
+    assert len(out) == 1
+    assert codec.stats.frames == 1
+
+
+def test_unknown_preset() -> None:
+    with pytest.raises(ValueError, match="known"):
+        get_layout("nope")
+
+
+@PROPS
+@given(n=st.integers(2, 60), start=st.integers(0, 2**32 - 1), seed=st.integers(0, 1000),
+       data=st.data())
+def test_split_anywhere_same_samples(n: int, start: int, seed: int, data: st.DataObject) -> None:
+    stream, _ = frames(n, start, seed)
+    garbage = data.draw(st.binary(max_size=40))
+    stream = garbage + stream
+    cuts = data.draw(st.lists(st.integers(0, len(stream)), max_size=8))
+    whole, c1 = decode_all(stream)
+    split, c2 = decode_all(stream, cuts)
+    assert split == whole
+    assert c1.stats == c2.stats
+    assert len(whole) == n
+
+
+@PROPS
+@given(n=st.integers(2, 50), start=st.integers(0, 2**32 - 1), seed=st.integers(0, 1000))
+def test_encode_decode_identity(n: int, start: int, seed: int) -> None:
+    stream, counts = frames(n, start, seed)
+    out, codec = decode_all(stream)
+    assert [r.counter for r in out] == [(start + i) % 2**32 for i in range(n)]
+    got = np.array([[r.gx, r.gy, r.gz, r.ax, r.ay, r.az] for r in out])
+    back = np.rint(got / np.array([GYRO_LSB] * 3 + [ACCEL_LSB] * 3)).astype(np.int64)
+    np.testing.assert_array_equal(back, counts)
+    # and re-encoding the readings gives the very same bytes
+    again = FrameCodec().encode_block(np.array([r.counter for r in out]),
+                                      np.array([r.status for r in out]), got[:, :3], got[:, 3:])
+    assert again == stream
+    assert codec.stats.checksum_failures == codec.stats.resyncs == codec.stats.counter_gaps == 0
+
+
+@PROPS
+@given(n=st.integers(2, 30), seed=st.integers(0, 1000),
+       junk=st.lists(st.binary(min_size=1, max_size=60), min_size=1, max_size=30))
+def test_frames_between_garbage_all_recovered(n: int, seed: int, junk: list[bytes]) -> None:
+    stream, _ = frames(n, 5000, seed)
+    pieces = [stream[i * 19:(i + 1) * 19] for i in range(n)]
+    mixed = b""
+    for i, frame in enumerate(pieces):
+        mixed += junk[i % len(junk)] + frame
+    out, codec = decode_all(mixed)
+    assert [r.counter for r in out] == list(range(5000, 5000 + n))
+    assert codec.stats.counter_gaps == 0
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(max_size=600), st.lists(st.integers(0, 600), max_size=5))
+def test_any_bytes_never_raise(data: bytes, cuts: list[int]) -> None:
+    for preset in ("dmars-19", "kvh-format-a"):
+        out, _ = decode_all(data, [c for c in cuts if c <= len(data)], preset)
+        assert isinstance(out, list)
+
+
+def test_megabytes_of_random_bytes_give_no_frames() -> None:
+    rng = np.random.default_rng(1)
+    codec = FrameCodec()
+    total = 0
+    for _ in range(8):
+        total += len(codec.feed(rng.integers(0, 256, 1 << 19).astype(np.uint8).tobytes()))
+    assert total == 0
+    assert codec.stats.bytes == 4 << 20
+    # the same decoder still locks onto real frames afterwards
+    stream, _ = frames(10)
+    assert len(codec.feed(stream)) == 10
+
+
+def test_random_bytes_with_sync_bytes_seeded() -> None:
+    # lots of 0x7E and valid XORs: only counter continuity can reject these
+    rng = np.random.default_rng(2)
+    body = rng.integers(0, 256, (50000, 18)).astype(np.uint8)
+    body[:, 0] = 0x7E
+    xor = np.bitwise_xor.reduce(body, axis=1)
+    fake = np.concatenate([body, xor[:, None]], axis=1).tobytes()
+    out, codec = decode_all(fake)
+    assert out == []
+
+
+def test_counter_rolls_over_2_pow_32() -> None:
+    stream, _ = frames(20, 2**32 - 10)
+    out, codec = decode_all(stream)
+    assert [r.counter for r in out][:12] == [*range(2**32 - 10, 2**32), 0, 1]
+    assert codec.stats.counter_gaps == 0
+
+
+def test_rollover_across_2_pow_16_ticks() -> None:
+    stream, _ = frames(20, 2**16 - 10)
+    out, _ = decode_all(stream)
+    assert [r.counter for r in out] == list(range(2**16 - 10, 2**16 + 10))
+
+
+def test_corrupted_byte_costs_only_its_frame() -> None:
+    stream, _ = frames(30, 100)
+    bad = bytearray(stream)
+    bad[10 * 19 + 7] ^= 0x5A
+    out, codec = decode_all(bytes(bad))
+    got = [r.counter for r in out]
+    assert got == [c for c in range(100, 130) if c != 110]
+    assert codec.stats.checksum_failures == 1
+    assert codec.stats.counter_gaps == 1
+    assert codec.stats.resyncs == 1
+
+
+def test_dropped_byte_costs_only_its_frame() -> None:
+    stream, _ = frames(30, 100)
+    bad = stream[: 5 * 19 + 3] + stream[5 * 19 + 4:]
+    out, codec = decode_all(bad)
+    assert [r.counter for r in out] == [c for c in range(100, 130) if c != 105]
+    assert codec.stats.resyncs == 1
+
+
+def test_counter_jump_relocks_and_counts_gap() -> None:
+    a, _ = frames(10, 0)
+    b, _ = frames(10, 50000)
+    out, codec = decode_all(a + b)
+    assert len(out) == 20
+    assert codec.stats.counter_gaps == 1
+
+
+def test_invalid_status_counted() -> None:
+    stream, _ = frames(5, 0, status=0x40)
+    out, codec = decode_all(stream)
+    assert len(out) == 5 and not any(r.valid for r in out)
+    assert codec.stats.invalid_flags == 5
+
+
+def test_feed_block_matches_feed() -> None:
+    stream, _ = frames(100, 7)
+    block = FrameCodec().feed_block(stream)
+    assert block.readings() == FrameCodec().feed(stream)
+    assert block.gyro.shape == (100, 3) and block.accel.shape == (100, 3)
+
+
+def test_layout_table_drives_the_decoder() -> None:
+    assert DMARS_19.record_dtype().itemsize == 19
+    assert KVH_FORMAT_A.record_dtype().itemsize == 36

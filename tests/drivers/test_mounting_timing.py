@@ -1,0 +1,96 @@
+"""Mounting rotations and the counter clock that removes receive jitter."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from drivers.health import RateMeter
+from drivers.mounting import Mounting
+from drivers.timing import CounterClock, Unwrapper
+
+
+def test_identity_mounting_passes_through() -> None:
+    m = Mounting()
+    v = np.array([[1.0, 2.0, 3.0]])
+    assert m.identity
+    np.testing.assert_array_equal(m.to_vehicle(v), v)
+    assert m.yaw_axis_factor == 1.0
+
+
+def test_yaw_90_maps_device_x_to_vehicle_right() -> None:
+    m = Mounting(yaw_deg=90)
+    np.testing.assert_allclose(m.to_vehicle(np.array([1.0, 0, 0])), [0, 1, 0], atol=1e-12)
+    np.testing.assert_allclose(m.to_vehicle(np.array([0, 1.0, 0])), [-1, 0, 0], atol=1e-12)
+
+
+def test_upside_down_flips_y_z_and_the_kvh_sign() -> None:
+    m = Mounting(roll_deg=180)
+    np.testing.assert_allclose(m.to_vehicle(np.array([1.0, 2, 3])), [1, -2, -3], atol=1e-12)
+    assert m.yaw_axis_factor == pytest.approx(-1.0)
+
+
+def test_zyx_order_and_inverse() -> None:
+    m = Mounting(10, -20, 30)
+    r = np.random.default_rng(0).normal(size=(5, 3))
+    np.testing.assert_allclose(m.to_device(m.to_vehicle(r)), r, atol=1e-12)
+    # pitch 90 (nose up): device x points to vehicle up (-z)
+    np.testing.assert_allclose(Mounting(pitch_deg=90).to_vehicle(np.array([1.0, 0, 0])),
+                               [0, 0, -1], atol=1e-12)
+
+
+def test_tilted_single_axis_rejected() -> None:
+    with pytest.raises(ValueError):
+        Mounting(roll_deg=80).check_single_axis()
+
+
+def test_counter_clock_removes_jitter() -> None:
+    rng = np.random.default_rng(5)
+    rate = 200.0
+    clock = CounterClock(rate, latency_s=0.0)
+    t0 = 1000.0
+    errors = []
+    naive = []
+    i = 0
+    while i < 4000:
+        k = int(rng.integers(1, 8))  # frames arriving together
+        idx = np.arange(i, i + k)
+        true_t = t0 + idx / rate
+        host = true_t[-1] + 0.002 + rng.exponential(0.004)  # always later, jittery
+        got = clock.stamp(idx.astype(np.int64), host)
+        if i > 600:
+            errors.extend(got - true_t)
+            naive.extend(host - true_t)
+        i += k
+    err = np.abs(np.array(errors) - 0.002)  # the constant part (minimum delay) stays
+    assert np.max(err) < 1e-3
+    # stamping with the receipt time would be off by up to tens of ms
+    assert np.max(np.abs(np.array(naive) - 0.002)) > 10e-3
+
+
+def test_counter_clock_learns_a_nominal_rate() -> None:
+    rng = np.random.default_rng(6)
+    true_rate = 103.0  # a KVH 3 % fast
+    clock = CounterClock(100.0, learn_rate=True)
+    last = None
+    for i in range(1, 1500):
+        host = 50.0 + i / true_rate + rng.exponential(0.002)
+        last = clock.stamp(np.array([i], np.int64), host)
+    assert clock.rate_hz == pytest.approx(true_rate, rel=2e-3)
+    assert last is not None and abs(last[0] - (50.0 + 1499 / true_rate)) < 3e-3
+
+
+def test_unwrapper_flags_jumps() -> None:
+    u = Unwrapper(16, 8)
+    idx, jump = u.unwrap(np.array([14, 15, 0, 1], np.int64))
+    assert idx.tolist() == [1, 2, 3, 4] and jump == 0  # the very first sample starts an epoch
+    idx, jump = u.unwrap(np.array([2, 12, 13], np.int64))
+    assert idx.tolist() == [5, 6, 7] and jump == 1
+
+
+def test_rate_meter() -> None:
+    m = RateMeter(window_s=1.0)
+    for k in range(300):
+        m.add(k * 0.01, 2)
+    assert m.rate_hz(2.99) == pytest.approx(200.0, rel=0.02)
+    assert m.rate_hz(10.0) == 0.0
