@@ -72,7 +72,7 @@ def test_format_a_vector() -> None:
     assert crc32_mpeg2(FORMAT_A[:32]) == 0x4BFA34D8
     rows = np.frombuffer(FORMAT_A[:32], np.uint8).reshape(1, 32)
     assert int(crc32_mpeg2_rows(rows)[0]) == 0x4BFA34D8
-    out, codec = decode_all(FORMAT_A, preset="kvh-format-a")
+    out, _ = decode_all(FORMAT_A, preset="kvh-format-a")
     assert len(out) == 1
     r = out[0]
     rate = KVH_FORMAT_A.rate_hz
@@ -175,7 +175,7 @@ def test_random_bytes_with_sync_bytes_seeded() -> None:
     body[:, 0] = 0x7E
     xor = np.bitwise_xor.reduce(body, axis=1)
     fake = np.concatenate([body, xor[:, None]], axis=1).tobytes()
-    out, codec = decode_all(fake)
+    out, _ = decode_all(fake)
     assert out == []
 
 

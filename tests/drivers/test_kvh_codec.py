@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import pytest
@@ -137,7 +138,7 @@ def test_binary_split_and_identity(mode: KvhMode, values: list[tuple[float, bool
     assert all(r.mode is mode for r in whole)
     if mode is KvhMode.ANGLE:
         got = [r.delta for r in whole[1:]]
-        want = [math.remainder(b[0] - a[0], 2 * math.pi) for a, b in zip(values, values[1:])]
+        want = [math.remainder(b[0] - a[0], 2 * math.pi) for a, b in itertools.pairwise(values)]
         assert got == pytest.approx(want, abs=2 * lsb)
     else:
         assert [r.value for r in whole] == pytest.approx([v for v, _ in values], abs=lsb)
