@@ -182,16 +182,20 @@ class Mcra:
         c, kb = channels, self.bins
         self._acc: FloatArray = np.zeros((m, c))     # the hop block being filled (rows = samples)
         self._xprev: FloatArray = np.zeros((m, c))   # the previous block, next to be output
-        self._frame: FloatArray = np.zeros((c, n))   # residual frame: previous half, new half
+        self._rprev: FloatArray = np.zeros((c, m))   # residual of the previous block (C, M)
         self._ctail: FloatArray = np.zeros((c, m))   # second half of the last removed frame
+        self._wbuf: FloatArray = np.zeros((c, n))    # windowed frame
         self._S: FloatArray = np.zeros((c, kb))
         self._Smin: FloatArray = np.zeros((c, kb))
         self._Stmp: FloatArray = np.zeros((c, kb))
+        self._Sf: FloatArray = np.zeros((c, kb))
         self._lam: FloatArray = np.zeros((c, kb))
         self._p: FloatArray = np.zeros((c, kb))
-        self._P: FloatArray = np.zeros((c, kb))
+        self._Pp: FloatArray = np.zeros((c, kb + 2))  # |Y|² with one mirrored bin each side
+        self._P: FloatArray = self._Pp[:, 1:-1]
+        self._tmp: FloatArray = np.zeros((c, kb))
         self._I: NDArray[np.bool_] = np.zeros((c, kb), dtype=bool)
-        self._G: FloatArray = np.ones((c, kb))
+        self._R: FloatArray = np.zeros((c, kb))       # removed fraction 1 - G of each bin
         self._empty: FloatArray = np.zeros((0, c))
         self._empty.flags.writeable = False
         self._fill = 0
@@ -278,8 +282,8 @@ class Mcra:
 
     @property
     def gain(self) -> FloatArray:
-        """Spectral gain applied to the last frame, shape (bins, channels)."""
-        return self._G.T.copy()
+        """Spectral gain G applied to the last frame, shape (bins, channels)."""
+        return 1.0 - self._R.T
 
     @property
     def gain_history(self) -> FloatArray:
@@ -314,24 +318,14 @@ class Mcra:
             self._pushed += n
             return self._empty
         blocks = (fill + n) // m
-        outputs = blocks - (1 if self._frames == 0 else 0)
-        out = np.empty((outputs * m, self.channels))
-        row = 0
-        pos = 0
-        for _ in range(blocks):
-            take = m - fill
-            self._acc[fill:] = x[pos:pos + take]
-            pos += take
-            fill = 0
-            emit = self._frames > 0
-            self._block(m, out[row:row + m] if emit else None)
-            if emit:
-                row += m
-        rest = n - pos
-        self._acc[:rest] = x[pos:]
+        used = blocks * m - fill
+        rows = np.concatenate((self._acc[:fill], x[:used])) if fill else x[:used]
+        out = self._run(rows, rows.shape[0])
+        self._emitted += out.shape[0]
+        rest = n - used
+        self._acc[:rest] = x[used:]
         self._fill = rest
         self._pushed += n
-        self._emitted += row
         return out
 
     def push_sample(self, values: Sequence[float]) -> FloatArray:
@@ -354,29 +348,17 @@ class Mcra:
         """End of stream: return every sample not yet returned (the zero-padded tail)."""
         if self._flushed:
             return self._empty
+        self._flushed = True
         m = self.params.hop
         fill = self._fill
-        pending = (m if self._frames > 0 else 0) + fill
-        self._flushed = True
-        if pending == 0:
-            return self._empty
-        out = np.empty((pending, self.channels))
-        row = 0
-        # Complete the partial block with residual zeros, then one all-zero block for the rest.
-        self._acc[fill:] = 0.0
-        for real in (fill, 0):
-            emit = self._frames > 0
-            if emit:
-                take = min(m, pending - row)
-                self._block(real, out[row:row + take], take)
-                row += take
-            else:
-                self._block(real, None)
-            if row >= pending:
-                break
-        self._emitted += row
+        # Pad with residual zeros: one block to complete the partial one, one more for its end.
+        extra = m if fill else 0
+        rows = np.zeros((m + extra, self.channels))
+        rows[:fill] = self._acc[:fill]
+        out = self._run(rows, fill)[:self._pushed - self._emitted]
         self._fill = 0
-        return out
+        self._emitted += out.shape[0]
+        return out if out.shape[0] else self._empty
 
     def batch(self, x: FloatArray) -> FloatArray:
         """Whole recording in, same length out (equal to streaming plus ``flush``)."""
@@ -387,98 +369,114 @@ class Mcra:
         return np.concatenate([head, tail]) if head.size else tail
 
     # ------------------------------------------------------------------ per-frame work
-    def _block(self, real: int, out: FloatArray | None, take: int | None = None) -> None:
-        """Process the filled block ``_acc`` (its first ``real`` rows are samples, the rest pad).
-
-        Writes the block before it (now final) to ``out`` (its first ``take`` rows) if given.
-        """
-        m = self.params.hop
-        frame = self._frame
-        frame[:, :m] = frame[:, m:]
-        new = frame[:, m:]
+    def _residual(self, rows: FloatArray, real: int) -> FloatArray:
+        """(C, k·M) residual of ``rows`` (baseline taken out); rows from ``real`` on are zero."""
+        resid = np.zeros((self.channels, rows.shape[0]))
         if real:
-            block = self._acc[:real]
+            block = rows[:real]
             if self._ba is not None:
                 if self._zi is None:
                     self._zi = self._zi0[:, None] * block[0][None, :]
                 base, self._zi = signal.lfilter(self._ba[0], self._ba[1], block, axis=0,
                                                 zi=self._zi)
-                np.subtract(block.T, base.T, out=new[:, :real])
+                np.subtract(block.T, base.T, out=resid[:, :real])
             else:
-                new[:, :real] = block.T
-        new[:, real:] = 0.0
-        removed = self._frame_gain()
-        corr = self._ctail
-        corr += removed[:, :m]
-        if out is not None:
-            rows = out.shape[0] if take is None else take
-            np.subtract(self._xprev[:rows], corr.T[:rows], out=out[:rows])
-        self._ctail = removed[:, m:]
-        self._xprev, self._acc = self._acc, self._xprev
-        self._frames += 1
+                resid[:, :real] = block.T
+        return resid
 
-    def _frame_gain(self) -> FloatArray:
-        """MCRA on the current residual frame; returns the windowed removed part (C, N)."""
-        Y = np.fft.rfft(self._frame * self._win, axis=1)
-        P = self._P
-        np.square(Y.real, out=P)
-        P += np.square(Y.imag)
-        # Cohen's frequency smoothing, weights 1/4 1/2 1/4 (mirrored at DC and Nyquist).
-        Sf = 0.5 * P
-        Sf[:, 1:-1] += 0.25 * (P[:, :-2] + P[:, 2:])
-        Sf[:, 0] += 0.5 * P[:, 1]
-        Sf[:, -1] += 0.5 * P[:, -2]
+    def _run(self, rows: FloatArray, real: int) -> FloatArray:
+        """Process k complete blocks ``rows`` (k·M, C); the first ``real`` rows are samples.
+
+        Returns the samples that became final: the block before each processed one.
+        """
+        m = self.params.hop
+        k = rows.shape[0] // m
+        resid = np.concatenate((self._rprev, self._residual(rows, real)), axis=1)
+        corr = np.empty((self.channels, k * m))
+        win, wbuf, n = self._win, self._wbuf, self.params.frame_len
+        skip = 1 if self._frames == 0 else 0  # the first frame only completes the padding
+        for j in range(k):
+            np.multiply(resid[:, j * m:j * m + n], win, out=wbuf)
+            removed = self._frame(np.fft.rfft(wbuf, axis=1))
+            np.add(self._ctail, removed[:, :m], out=corr[:, j * m:(j + 1) * m])
+            self._ctail = removed[:, m:]
+            self._frames += 1
+        self._rprev = resid[:, -m:].copy()
+        # Output block j is x of the block before block j: the kept one, then rows[:-M].
+        xs = np.concatenate((self._xprev, rows[:(k - 1) * m])) if k > 1 else self._xprev
+        out = np.subtract(xs[skip * m:], corr.T[skip * m:])
+        self._xprev = rows[(k - 1) * m:].copy()
+        return out
+
+    def _frame(self, Y: NDArray[np.complex128]) -> FloatArray:
+        """MCRA on one frame's spectrum Y (C, bins); returns the windowed removed part (C, N)."""
+        P, Pp, Sf, tmp = self._P, self._Pp, self._Sf, self._tmp
+        np.multiply(Y.real, Y.real, out=P)
+        np.multiply(Y.imag, Y.imag, out=tmp)
+        P += tmp
+        # Cohen's frequency smoothing, weights 1/4 1/2 1/4 (|Y|² mirrored at DC and Nyquist);
+        # the (1 - α_s) of eq. 2 is folded into the weights.
+        Pp[:, 0] = Pp[:, 2]
+        Pp[:, -1] = Pp[:, -3]
+        np.add(Pp[:, :-2], Pp[:, 2:], out=Sf)
+        Sf += P
+        Sf += P
         S, Smin, Stmp = self._S, self._Smin, self._Stmp
         first = self._frames == 0
         if first:
             # The first frame is half padding (the stream starts at its centre), so it holds
             # half the power of a full frame: double it to initialise the statistics.
-            np.multiply(Sf, 2.0, out=S)
+            np.multiply(Sf, 0.5, out=S)
             Smin[:] = S
             Stmp[:] = S
             np.multiply(P, 2.0, out=self._lam)
         else:
-            a_s = self.alpha_s
-            S *= a_s
-            S += (1.0 - a_s) * Sf                       # eq. 2
+            Sf *= 0.25 * (1.0 - self.alpha_s)
+            S *= self.alpha_s
+            S += Sf                                     # eq. 2
             if self._frames % self.L == 0:              # eqs. 5-6: restart the search window
                 np.minimum(Stmp, S, out=Smin)
                 Stmp[:] = S
             else:                                       # eqs. 3-4
                 np.minimum(Smin, S, out=Smin)
                 np.minimum(Stmp, S, out=Stmp)
-        # eqs. 7-9: presence indicator on S/S_min and its recursive average.
-        np.greater(S, self.params.delta * np.maximum(Smin, _TINY), out=self._I)
+        # eqs. 7-9: presence indicator on S/S_min > δ (as S > δ·S_min: no division), averaged.
+        np.multiply(Smin, self.params.delta, out=tmp)
+        np.greater(S, tmp, out=self._I)
         p = self._p
-        a_p = self.alpha_p
-        p *= a_p
-        p += (1.0 - a_p) * self._I
-        G = self._G
+        p *= self.alpha_p
+        np.multiply(self._I, 1.0 - self.alpha_p, out=tmp)
+        p += tmp
+        R = self._R  # removed fraction 1 - G
         if self._gain_track is not None:
-            G[:] = self._gain_track[self._frames].T
+            np.subtract(1.0, self._gain_track[self._frames].T, out=R)
         elif self._fixed_gain is not None:
-            G.fill(self._fixed_gain)
+            R.fill(1.0 - self._fixed_gain)
         else:
-            # Magnitude subtraction |Y| - sqrt(λ(l)) as a gain, with the spectral floor. λ(l) is
+            # Magnitude subtraction |Y| - sqrt(λ(l)): R = min(sqrt(λ/|Y|²), 1 - floor). λ(l) is
             # estimated from the frames before this one, so a transient does not remove itself.
-            # (P is bounded below so that λ/P stays finite; such bins go to the floor anyway.)
-            np.multiply(self._lam, 1e-12, out=G)
-            G += _TINY
-            np.maximum(G, P, out=G)
-            np.divide(self._lam, G, out=G)
-            np.sqrt(G, out=G)
-            np.subtract(1.0, G, out=G)
-            np.maximum(G, self.params.floor, out=G)
-        G[:, :self._kc] = 1.0
+            # (|Y|² is bounded below so that λ/|Y|² stays finite; those bins hit the floor.)
+            lam = self._lam
+            np.multiply(lam, 1e-12, out=R)
+            R += _TINY
+            np.maximum(R, P, out=R)
+            np.divide(lam, R, out=R)
+            np.sqrt(R, out=R)
+            np.minimum(R, 1.0 - self.params.floor, out=R)
+        R[:, :self._kc] = 0.0
         if self._gain_log is not None:
-            self._gain_log.append(G.copy())
-        # eqs. 10-11 with the noisy power |Y|²: λ(l+1), for the next frame.
-        a_d = self.alpha_d + (1.0 - self.alpha_d) * p
-        lam = self._lam
+            self._gain_log.append(1.0 - R)
         if not first:
-            lam *= a_d
-            lam += (1.0 - a_d) * P
-        removed = np.fft.irfft((1.0 - G) * Y, n=self.params.frame_len, axis=1)
+            # eqs. 10-11 with the noisy power |Y|²: λ(l+1) = α̃_d λ + (1 - α̃_d) |Y|² with
+            # α̃_d = α_d + (1 - α_d) p', i.e. λ += (1 - α_d)(1 - p')(|Y|² - λ).
+            lam = self._lam
+            w = 1.0 - self.alpha_d
+            np.multiply(p, -w, out=tmp)
+            tmp += w
+            np.subtract(P, lam, out=Sf)
+            Sf *= tmp
+            lam += Sf
+        removed = np.fft.irfft(R * Y, n=self.params.frame_len, axis=1)
         removed *= self._win
         return removed
 
