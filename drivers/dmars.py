@@ -235,9 +235,11 @@ class FrameCodec:
         self.stats.invalid_flags += int(valid.shape[0] - np.count_nonzero(valid))
         return ImuBlock(recs["counter"].astype(np.int64), status, gyro, accel, valid)
 
-    def reset(self) -> None:
-        """Forget the buffer and the lock (after a reconnect); statistics stay."""
-        self._s = _State()
+    def reset(self, forget_counter: bool = False) -> None:
+        """Drop the buffer and the lock (after a reconnect); statistics stay. The last counter
+        is kept unless ``forget_counter``, so frames lost meanwhile count as a counter gap."""
+        last = None if forget_counter else self._s.last
+        self._s = _State(last=last)
 
     # -- encoding -----------------------------------------------------------------------------
 
