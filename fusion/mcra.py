@@ -42,11 +42,25 @@ Calibration of δ (``delta``)
     with I = 1 on pure white noise (bins at or above the cut-off except Nyquist, after the first
     2L frames). At the paper's settings δ = 2.9 gives 1.04 % (± 0.02 % over seeds;
     ``WHITE_NOISE_FALSE_PRESENCE``); δ = 2.5 gives 3.3 %, 3.0 gives 0.79 %, and Cohen's δ = 5
-    gives 0.006 %, so almost every onset of real motion above the cut-off would be learned as
-    noise. The rate depends on the frame: at N = 64 with rescaled time constants α_s' = 0.98
-    averages many more frames, S/S_min is much tighter, and δ = 2.9 flags nothing; δ ≈ 1.45
-    gives 1 % there. ``white_noise_false_presence`` measures the rate and ``calibrate_delta``
-    finds the δ for a target rate.
+    gives 0.006 %. A false presence only slows the noise update of that bin for a frame or two;
+    a higher δ misses weak signal onsets, which are then learned as noise. The rate depends on the
+    frame: at N = 64 with rescaled time constants, α_s' = 0.98 averages many more frames, S/S_min
+    is much tighter and δ = 2.9 flags nothing; δ ≈ 1.46 gives 1 % there.
+    ``white_noise_false_presence`` measures the rate and ``calibrate_delta`` finds the δ for a
+    target rate.
+
+Gain and noise update order
+    Frame l is reduced with λ(l), estimated from the frames before it; λ(l+1) is then updated
+    with frame l (eqs. 10-11). Using the updated value would let a strong transient remove part
+    of itself, because even at p' = 0.9 it enters λ with weight (1 - α̃_d) = 0.005.
+
+Start-up and adaptation (inherent to MCRA; see tests/benchmarks/eval_mcra.py)
+    The first frame initialises S, S_min and λ (it is half padding: its power is doubled). A
+    stationary noise present from the start is removed at once. A noise that rises later (the
+    truck drives off and road vibration grows, an engine tone moves with the rpm) looks like a
+    signal: it is kept until the minimum search catches up, which takes between L and 2L frames
+    (26-52 s at the paper's settings), and λ then converges with α_d (20 frames). Moving tones
+    are therefore hardly reduced while driving.
 """
 
 from __future__ import annotations
