@@ -497,7 +497,7 @@ class Pipeline:
             return None
         self.counters.published += 1
         if (not self.config.free and self.state == NavState.NAVIGATING
-                and t - self._last_aid_t > self.config.degraded_after_s):
+                and self._tj - self._last_aid_t > self.config.degraded_after_s):
             self.state = NavState.DEGRADED
         self._published = row
         return row
@@ -809,3 +809,22 @@ def estimate_row(e: Estimate) -> list[float]:
             e.pitch_rad / _DEG, e.yaw_rad / _DEG, e.std_north_m, e.std_east_m, e.std_down_m,
             e.std_vn, e.std_ve, e.std_vd, e.std_roll_rad / _DEG, e.std_pitch_rad / _DEG,
             e.std_yaw_rad / _DEG]
+
+
+def consistency(poses: FloatArray, truth: FloatArray) -> dict[str, float]:
+    """Fraction of the truth samples at which the true error lies inside three reported
+    standard deviations, per position, velocity and heading component (poses.csv layout)."""
+    from fusion.metrics import interpolate_to
+
+    start, end = max(poses[0, 0], truth[0, 0]), min(poses[-1, 0], truth[-1, 0])
+    ref = truth[(truth[:, 0] >= start) & (truth[:, 0] <= end)]
+    est = interpolate_to(ref[:, 0], poses)
+    out: dict[str, float] = {}
+    for name, col, std_col in (("north", 1, 10), ("east", 2, 11), ("down", 3, 12),
+                               ("vn", 4, 13), ("ve", 5, 14), ("vd", 6, 15)):
+        std = np.interp(ref[:, 0], poses[:, 0], poses[:, std_col])
+        out[name] = float(np.mean(np.abs(est[:, col] - ref[:, col]) <= 3.0 * std))
+    err = (est[:, 9] - ref[:, 9] + 180.0) % 360.0 - 180.0
+    std = np.interp(ref[:, 0], poses[:, 0], poses[:, 18])
+    out["heading"] = float(np.mean(np.abs(err) <= 3.0 * std))
+    return out

@@ -1,0 +1,61 @@
+"""``aided-ins replay DIR --out OUT``: run the fusion pipeline over a dataset directory."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+NAME = "replay"
+HELP = "replay a dataset directory through the fusion pipeline and write OUT/poses.csv"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("dataset", type=Path, metavar="DIR", help="dataset directory")
+    parser.add_argument("--out", type=Path, required=True, metavar="OUT",
+                        help="output directory (poses.csv and counters.json)")
+    parser.add_argument("--mode", choices=("paper", "extended"), default="paper",
+                        help="filter configuration (default: paper, the paper's 9 states)")
+    parser.add_argument("--no-mcra", action="store_true", help="fuse the raw accelerometers")
+    parser.add_argument("--free", action="store_true",
+                        help="free-running INS after alignment (no aiding)")
+    parser.add_argument("--quiet", action="store_true", help="no progress display")
+
+
+def run(args: argparse.Namespace) -> int:
+    from daemon.dataset_files import DatasetError, read_dataset, write_csv
+    from daemon.progress import Progress
+    from fusion.dataset import POSES_COLUMNS
+    from fusion.pipeline import PipelineConfig, replay
+
+    try:
+        dataset = read_dataset(args.dataset)
+    except DatasetError as exc:
+        print(f"aided-ins replay: {exc}", file=sys.stderr)
+        return 65
+    config = PipelineConfig.from_meta(dataset.meta, args.mode, mcra=not args.no_mcra,
+                                      free=args.free)
+    events = len(dataset.imu) + len(dataset.wheels) + len(dataset.yaw_gyro)
+    progress = Progress(f"replay {args.mode}", float(events), enabled=not args.quiet)
+    try:
+        poses, pipe = replay(dataset, config, progress)
+    except ValueError as exc:
+        print(f"aided-ins replay: {args.dataset}: {exc}", file=sys.stderr)
+        return 65
+    progress.update(float(events))
+    progress.close()
+    if poses.shape[0] == 0:
+        print(f"aided-ins replay: {args.dataset}: no pose published (alignment never ended)",
+              file=sys.stderr)
+        return 65
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+        write_csv(args.out / "poses.csv", POSES_COLUMNS, poses)
+        (args.out / "counters.json").write_text(
+            json.dumps(pipe.counters.as_dict(), indent=1) + "\n", encoding="utf-8")
+    except OSError as exc:
+        print(f"aided-ins replay: cannot write {args.out}: {exc}", file=sys.stderr)
+        return 73
+    print(f"{args.out / 'poses.csv'}: {poses.shape[0]} poses")
+    return 0

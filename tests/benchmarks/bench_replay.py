@@ -1,0 +1,47 @@
+"""Replay throughput of the fusion pipeline as a multiple of real time, per configuration.
+
+Run: ``.venv/bin/python tests/benchmarks/bench_replay.py [--runs 3] [--seed 0]``. Simulates one
+``ntu-loop`` run, then replays it several times per configuration and prints the median.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+from fusion.pipeline import PipelineConfig, replay
+from fusion.sim import simulate
+
+CONFIGS = (
+    ("free INS", "paper", False, True),
+    ("paper, no MCRA", "paper", False, False),
+    ("paper + MCRA", "paper", True, False),
+    ("extended, no MCRA", "extended", False, False),
+    ("extended + MCRA", "extended", True, False),
+)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    ds = simulate("ntu-loop", args.seed).dataset
+    span = float(ds.imu[-1, 0] - ds.imu[0, 0])
+    print(f"ntu-loop seed {args.seed}: {span:.1f} s of data, {len(ds.imu)} IMU samples, "
+          f"median of {args.runs} runs")
+    for label, mode, mcra, free in CONFIGS:
+        times = []
+        for _ in range(args.runs):
+            cfg = PipelineConfig.from_meta(ds.meta, mode, mcra, free)
+            t0 = time.perf_counter()
+            replay(ds, cfg)
+            times.append(time.perf_counter() - t0)
+        med = statistics.median(times)
+        print(f"{label:<20} {med:7.3f} s  {span / med:7.1f}x real time  "
+              f"{1e6 * med / len(ds.imu):6.1f} us per IMU sample")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,187 @@
+"""The pipeline on simulated runs: truth agreement, predictor, gating, determinism, bad input."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from fusion.dataset import Dataset
+from fusion.measurements import ImuSample, NavState, WheelSample, YawGyroSample
+from fusion.metrics import compute_metrics
+from fusion.pipeline import Pipeline, PipelineConfig, estimate_row, replay
+from fusion.sim import SensorErrors, SimRun, SlipEpisode, simulate
+
+END_S = 110.0  # 60 s alignment and 50 s of the loop keep the tests quick
+
+
+def _cut(ds: Dataset, end_s: float = END_S) -> Dataset:
+    def keep(a: np.ndarray) -> np.ndarray:
+        return a[a[:, 0] <= end_s]
+    assert ds.truth is not None
+    return Dataset(imu=keep(ds.imu), yaw_gyro=keep(ds.yaw_gyro), wheels=keep(ds.wheels),
+                   meta=ds.meta, truth=keep(ds.truth))
+
+
+@pytest.fixture(scope="module")
+def run() -> SimRun:
+    return simulate("ntu-loop", seed=3)
+
+
+@pytest.fixture(scope="module")
+def short(run: SimRun) -> Dataset:
+    return _cut(run.dataset)
+
+
+def test_free_ins_on_noise_free_imu_follows_the_simulator_truth(run: SimRun) -> None:
+    ds = _cut(run.dataset)
+    clean = replace(ds, imu=run.clean_imu[run.clean_imu[:, 0] <= END_S])
+    poses, _ = replay(clean, PipelineConfig.from_meta(ds.meta, "paper", mcra=False, free=True))
+    assert ds.truth is not None
+    m = compute_metrics(poses, ds.truth)
+    assert m.distance_m > 300.0
+    assert m.final_horizontal_m < 0.05
+    assert m.mean_abs_down_m < 0.05
+    assert max(m.mean_abs_vn_mps, m.mean_abs_ve_mps, m.mean_abs_vd_mps) < 2e-3
+    assert m.mean_abs_heading_deg < 1e-3
+    # ...and with the real sensor errors the free INS drifts away (the test can fail).
+    noisy, _ = replay(ds, PipelineConfig.from_meta(ds.meta, "paper", mcra=False, free=True))
+    assert compute_metrics(noisy, ds.truth).final_horizontal_m > 10 * m.final_horizontal_m
+
+
+@pytest.mark.parametrize("mode", ["paper", "extended"])
+def test_aided_modes_bound_the_error(short: Dataset, mode: str) -> None:
+    poses, pipe = replay(short, PipelineConfig.from_meta(short.meta, mode, mcra=True))
+    assert short.truth is not None
+    m = compute_metrics(poses, short.truth)
+    assert m.mean_abs_north_m < 1.0 and m.mean_abs_east_m < 1.0
+    assert m.mean_abs_vn_mps < 0.05 and m.mean_abs_ve_mps < 0.05
+    assert m.mean_abs_heading_deg < 0.2
+    assert np.isfinite(poses).all()
+    assert pipe.counters.updates > 100 and pipe.state == NavState.NAVIGATING
+    assert (np.diff(poses[:, 0]) > 0).all()
+
+
+def _stream(ds: Dataset, config: PipelineConfig) -> np.ndarray:
+    """Feed a dataset through the streaming API in time order."""
+    pipe = Pipeline(config)
+    events: list[tuple[float, int, list[float]]] = []
+    for kind, arr in ((0, ds.yaw_gyro), (1, ds.wheels), (2, ds.imu)):
+        events.extend((r[0], kind, r) for r in arr.tolist())
+    events.sort(key=lambda e: (e[0], e[1]))
+    rows = []
+    for _, kind, r in events:
+        if kind == 0:
+            pipe.push_yaw_gyro(YawGyroSample(r[0], r[1]))
+        elif kind == 1:
+            pipe.push_wheels(WheelSample(r[0], r[1], r[2]))
+        else:
+            est = pipe.push_imu(ImuSample(*r))
+            if est is not None:
+                rows.append(estimate_row(est))
+    return np.array(rows)
+
+
+def test_streaming_equals_batch_and_replays_are_bit_identical(short: Dataset) -> None:
+    ds = _cut(short, 75.0)
+    cfg = PipelineConfig.from_meta(ds.meta, "extended", mcra=True)
+    a, _ = replay(ds, cfg)
+    b, _ = replay(ds, PipelineConfig.from_meta(ds.meta, "extended", mcra=True))
+    assert a.shape[0] > 1000
+    assert a.tobytes() == b.tobytes()
+    streamed = _stream(ds, PipelineConfig.from_meta(ds.meta, "extended", mcra=True))
+    assert streamed.tobytes() == a.tobytes()
+
+
+@pytest.mark.parametrize("mcra", [False, True])
+def test_output_predictor_agrees_with_the_delayed_filter(short: Dataset, mcra: bool) -> None:
+    """The pose published at t_k is the raw-IMU prediction; when the delayed filter reaches
+    t_k its own state (denoised IMU and the aiding up to t_k) must agree with it."""
+    ds = _cut(short, 90.0)
+    cfg = PipelineConfig.from_meta(ds.meta, "extended", mcra=mcra, free=not mcra)
+    pipe = Pipeline(cfg)
+    published: dict[int, tuple[float, ...]] = {}
+    filtered: dict[int, tuple[float, ...]] = {}
+    events = sorted([(r[0], 2, r) for r in ds.imu.tolist()]
+                    + [(r[0], 1, r) for r in ds.wheels.tolist()]
+                    + [(r[0], 0, r) for r in ds.yaw_gyro.tolist()], key=lambda e: (e[0], e[1]))
+    for _, kind, r in events:
+        if kind == 0:
+            pipe.push_yaw_gyro(YawGyroSample(r[0], r[1]))
+        elif kind == 1:
+            pipe.push_wheels(WheelSample(r[0], r[1], r[2]))
+        else:
+            j_before = pipe._j
+            est = pipe.push_imu(ImuSample(*r))
+            if est is not None:
+                published[pipe._k] = (est.vn, est.ve, est.vd, est.yaw_rad)
+            if pipe.nav is not None and pipe._j != j_before:
+                nav = pipe.nav
+                filtered[pipe._j] = (nav.vn, nav.ve, nav.vd, nav.euler()[2])
+    common = sorted(set(published) & set(filtered))
+    assert len(common) > 3000
+    diff = np.array([np.subtract(published[k], filtered[k]) for k in common])
+    diff[:, 3] = (diff[:, 3] + math.pi) % (2 * math.pi) - math.pi
+    assert pipe.delay_samples == (699 if mcra else 0)
+    if mcra:
+        assert np.percentile(np.abs(diff[:, :3]), 95) < 0.02
+        assert np.max(np.abs(diff[:, 3])) < math.radians(0.05)
+    else:  # same samples, no corrections: the two integrations are the same to round-off
+        assert np.max(np.abs(diff[:, :3])) < 1e-6
+        assert np.max(np.abs(diff[:, 3])) < 1e-7
+
+
+def test_gating_rejects_a_slipping_wheel() -> None:
+    slip = (SlipEpisode(start_s=80.0, duration_s=3.0, slip_ratio=0.4, wheel="both"),)
+    ds = _cut(simulate("ntu-loop", seed=5, errors=SensorErrors(slip_episodes=slip)).dataset,
+              100.0)
+    assert ds.truth is not None
+    gated, pipe = replay(ds, PipelineConfig.from_meta(ds.meta, "extended", mcra=False))
+    assert pipe.counters.updates_gated >= 5
+    cfg = PipelineConfig.from_meta(ds.meta, "extended", mcra=False)
+    cfg.filter = replace(cfg.filter, gate_chi2=0.0)
+    ungated, pipe2 = replay(ds, cfg)
+    assert pipe2.counters.updates_gated == 0
+    e_gated = compute_metrics(gated, ds.truth)
+    e_ungated = compute_metrics(ungated, ds.truth)
+    assert e_gated.final_horizontal_m < 1.0
+    assert e_ungated.final_horizontal_m > 2.0 * e_gated.final_horizontal_m
+
+
+def test_bad_input_is_counted_never_crashes_never_nan(short: Dataset) -> None:
+    ds = _cut(short, 80.0)
+    pipe = Pipeline(PipelineConfig.from_meta(ds.meta, "extended", mcra=True))
+    rows = []
+    rng = np.random.default_rng(0)
+    wheels = {round(r[0], 3): r for r in ds.wheels.tolist()}
+    kvh = {round(r[0], 3): r for r in ds.yaw_gyro.tolist()}
+    for i, r in enumerate(ds.imu.tolist()):
+        t = r[0]
+        if 70.0 < t < 71.0:
+            continue  # an IMU gap of one second
+        if i % 997 == 0:
+            pipe.push_imu(ImuSample(t - 0.5, *r[1:]))  # time going backwards
+        if i % 1499 == 0:
+            pipe.push_imu(ImuSample(t + 1e-4, math.nan, 0.0, 0.0, 0.0, 0.0, 0.0))
+        w = wheels.get(round(t, 3))
+        if w is not None and t < 75.0:  # the wheel node stops at 75 s
+            slip = 3.0 / 0.36 if rng.random() < 0.02 else 0.0
+            pipe.push_wheels(WheelSample(w[0], w[1] + slip, w[2] + slip))
+        k = kvh.get(round(t, 3))
+        if k is not None:
+            pipe.push_yaw_gyro(YawGyroSample(k[0], k[1], valid=i % 500 != 0))
+            if i % 700 == 0:
+                pipe.push_yaw_gyro(YawGyroSample(k[0] - 10.0, k[1]))  # far too late
+        est = pipe.push_imu(ImuSample(*r))
+        if est is not None:
+            rows.append(estimate_row(est))
+    c = pipe.counters
+    assert c.imu_backwards > 0 and c.imu_nonfinite > 0 and c.imu_gaps >= 1
+    assert c.yaw_invalid > 0 and c.yaw_backwards > 0
+    assert np.isfinite(np.array(rows)).all()
+    assert pipe.state == NavState.DEGRADED  # no wheels for 5 s
+    assert ds.truth is not None
+    m = compute_metrics(np.array(rows), ds.truth)
+    assert m.final_horizontal_m < 5.0
