@@ -72,6 +72,13 @@ class SensorSpecs:
     yaw_gyro_bias_deg_h: float = 1.0
     wheel_rate_hz: float = 100.0
     wheel_radius_rel_std: float = 0.005
+    # Added for the simulator's error models (first-order Gauss-Markov bias drift: one-sigma
+    # and correlation time; the left-right wheel radius difference, relative one-sigma).
+    gyro_bias_drift_deg_h: float = 1.0
+    gyro_bias_drift_tau_s: float = 300.0
+    accel_bias_drift_mps2: float = 0.002
+    accel_bias_drift_tau_s: float = 300.0
+    wheel_radius_lr_rel_std: float = 0.001
 
 
 @dataclass(slots=True)

@@ -77,6 +77,11 @@ def datasheet(errors: SensorErrors) -> SensorSpecs:
         yaw_gyro_bias_deg_h=errors.yaw_gyro_bias_deg_h,
         wheel_rate_hz=IMU_RATE_HZ / DECIMATE,
         wheel_radius_rel_std=errors.wheel_radius_rel_std,
+        gyro_bias_drift_deg_h=errors.gyro_drift_deg_h,
+        gyro_bias_drift_tau_s=errors.gyro_drift_tau_s,
+        accel_bias_drift_mps2=errors.accel_drift_mps2,
+        accel_bias_drift_tau_s=errors.accel_drift_tau_s,
+        wheel_radius_lr_rel_std=errors.wheel_radius_lr_rel_std,
     )
 
 
