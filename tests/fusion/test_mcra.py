@@ -110,6 +110,17 @@ def test_gravity_is_learned_as_noise_without_low_band_protection() -> None:
     assert abs(np.mean(y[:, 2]) - (-G0)) > 1.0
 
 
+def test_slow_specific_force_below_the_cutoff_is_kept() -> None:
+    """A steady 0.2 Hz sway (below the 1 Hz cut-off) is stationary too, but is not removed."""
+    clean, noisy = _level_imu(120.0, seed=17)
+    t = np.arange(clean.shape[0]) / FS
+    sway = np.zeros_like(clean)
+    sway[:, 0] = 0.3 * np.sin(2 * np.pi * 0.2 * t)
+    _, kept = _split(PAPER, noisy + sway, sway, channels=3)
+    rms = np.sqrt(np.mean((kept[:, 0] - sway[:, 0]) ** 2))
+    assert rms < 0.003, f"sway distorted by {rms:.5f} m/s² RMS"
+
+
 def test_white_noise_false_presence_matches_calibration() -> None:
     rate = white_noise_false_presence(PAPER, seed=7)
     assert 0.8 * WHITE_NOISE_FALSE_PRESENCE < rate < 1.25 * WHITE_NOISE_FALSE_PRESENCE
@@ -155,17 +166,21 @@ def _chunked(params: McraParams, x: np.ndarray, sizes: list[int]) -> np.ndarray:
     out = []
     i = 0
     k = 0
+    returned = 0
     while i < x.shape[0]:
         n = sizes[k % len(sizes)] if sizes else x.shape[0]
-        out.append(mcra.push(x[i:i + n]))
+        assert mcra.emitted == returned
+        got = mcra.push(x[i:i + n])
+        out.append(got)
+        returned += got.shape[0]
         i += n
         k += 1
-        assert mcra.emitted == sum(o.shape[0] for o in out)
     out.append(mcra.flush())
     return np.concatenate(out)
 
 
 _SIGNAL = np.random.default_rng(9).standard_normal((4100, 3)) * 0.02 + np.array([0, 0, -G0])
+_BATCH = {short: Mcra(SHORT if short else PAPER).batch(_SIGNAL) for short in (False, True)}
 
 
 @settings(max_examples=30, deadline=None)
@@ -175,7 +190,7 @@ def test_streaming_equals_batch_for_any_chunking(sizes: list[int], short: bool) 
     if not any(sizes):
         sizes = [*sizes, 1]
     params = SHORT if short else PAPER
-    batch = Mcra(params).batch(_SIGNAL)
+    batch = _BATCH[short]
     assert batch.shape == _SIGNAL.shape
     assert np.array_equal(_chunked(params, _SIGNAL, sizes), batch)
 
