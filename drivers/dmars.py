@@ -39,9 +39,12 @@ from drivers.layout import (
 )
 
 
-@dataclass(slots=True, frozen=True)
+@dataclass(slots=True)
 class ImuReading:
-    """One decoded frame: counter, status, rate (rad/s) and specific force (m/s²), device axes."""
+    """One decoded frame: counter, status, rate (rad/s) and specific force (m/s²), device axes.
+
+    Treat as read-only (not frozen only because frozen construction is four times slower).
+    """
 
     counter: int
     status: int

@@ -44,10 +44,11 @@ class KvhMode(StrEnum):
 ZERO_COMMAND = "Z"
 
 
-@dataclass(slots=True, frozen=True)
+@dataclass(slots=True)
 class KvhReading:
     """``value``: rad/s in rate mode, rad (increment, or unwrapped integrated angle) otherwise;
-    ``delta``: rad since the previous reading or NaN; ``counter``: binary sync counter or -1."""
+    ``delta``: rad since the previous reading or NaN; ``counter``: binary sync counter or -1.
+    Treat as read-only (not frozen only because frozen construction is slower)."""
 
     mode: KvhMode
     value: float

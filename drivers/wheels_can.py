@@ -109,11 +109,11 @@ class WheelSignals:
     checksum_kind: str = "sum8-id"
 
 
-@dataclass(slots=True, frozen=True)
+@dataclass(slots=True)
 class WheelReading:
     """One accepted frame: raw cumulative counts, tick deltas since the previous frame (0 when
     ``valid`` is false), the rolling counter (-1 without one) and its steps since the last
-    accepted frame."""
+    accepted frame. Treat as read-only."""
 
     counter: int
     left_ticks: int
@@ -166,6 +166,19 @@ class WheelCodec:
             self._ck_byte = -1
         self._id_sum = (self.frame_id & 0xFF) + ((self.frame_id >> 8) & 0xFF) + (
             (self.frame_id >> 16) & 0xFF) + ((self.frame_id >> 24) & 0xFF)
+        for s in (left, right, self.counter):
+            if s is not None and s.signed:
+                raise ValueError(f"signal {s.name} must be unsigned (a counter)")
+
+        def fast(s: SignalSpec) -> tuple[int, int, int]:
+            return (1 if s.big_endian else 0, s.shift, s.mask)
+
+        self._fast_left, self._fast_right = fast(left), fast(right)
+        self._fast_counter = fast(self.counter) if self.counter else None
+        # (word, shift, mask, value meaning "invalid")
+        self._fast_flags = [(*fast(s), 0) for s in (self.left_valid, self.right_valid) if s]
+        self._fast_flags += [(*fast(s), DIRECTION_INVALID)
+                             for s in (self.left_dir, self.right_dir) if s]
         self.tick_modulus = 1 << left.length
         self.counter_modulus = 1 << self.counter.length if self.counter else 0
         self.scale = left.scale
@@ -212,28 +225,27 @@ class WheelCodec:
             st.checksum_failures += 1
             self._prev = None
             return None
-        little = int.from_bytes(data, "little")
-        big = int.from_bytes(data, "big")
+        words = (int.from_bytes(data, "little"), int.from_bytes(data, "big"))
         st.frames += 1
-        lt = self.left.raw(little, big)
-        rt = self.right.raw(little, big)
-        c = self.counter.raw(little, big) if self.counter else -1
-        ok = True
-        for s in (self.left_valid, self.right_valid):
-            if s is not None and s.raw(little, big) == 0:
-                ok = False
-        for s in (self.left_dir, self.right_dir):
-            if s is not None and s.raw(little, big) == DIRECTION_INVALID:
-                ok = False
-        if not ok:
-            st.invalid_flags += 1
-            self._prev = None
-            return WheelReading(c, lt, rt, 0, 0, False)
+        lw, ls, lm = self._fast_left
+        rw, rs, rm = self._fast_right
+        lt = (words[lw] >> ls) & lm
+        rt = (words[rw] >> rs) & rm
+        if self._fast_counter is not None:
+            cw, cs, cm = self._fast_counter
+            c = (words[cw] >> cs) & cm
+        else:
+            c = -1
+        for w, sh, m, bad in self._fast_flags:
+            if (words[w] >> sh) & m == bad:
+                st.invalid_flags += 1
+                self._prev = None
+                return WheelReading(c, lt, rt, 0, 0, False)
         prev = self._prev
         self._prev = (c, lt, rt)
         if prev is None:
             return WheelReading(c, lt, rt, 0, 0, False)
-        if self.counter is not None and (c - prev[0]) % self.counter_modulus != 1:
+        if c >= 0 and (c - prev[0]) % self.counter_modulus != 1:
             st.counter_gaps += 1
             return WheelReading(c, lt, rt, 0, 0, False)
         mod = self.tick_modulus
