@@ -79,7 +79,7 @@ def test_truth_velocity_is_the_derivative_of_truth_position(ntu: SimRun) -> None
     # Central difference of the tangent-plane position vs. the (local-level) velocity: they
     # differ only by the frame rotation over ~1 km (< 1e-3 relative) and the O(dt^2) error.
     dpos = (truth[2:, 1:4] - truth[:-2, 1:4]) / (2 * dt)
-    assert np.abs(dpos - truth[1:-1, 4:7]).max() < 0.02
+    assert np.abs(dpos - truth[1:-1, 4:7]).max() < 2e-3
 
 
 def test_attitude_rates_are_consistent_with_euler_angles() -> None:
@@ -122,9 +122,10 @@ def test_wheel_speeds_times_radius_match_the_truth_speed_at_the_rear_axle() -> N
     assert truth is not None
     r_left, r_right = run.drawn.wheel_radius_left_m, run.drawn.wheel_radius_right_m
     assert r_left == r_right == vehicle.wheel_radius_m  # no radius error drawn
-    # Truth at the 100 Hz wheel instants, averaged over each wheel interval like the ticks are.
-    t = ds.wheels[:, 0]
-    idx = np.searchsorted(truth[:, 0], t)
+    # Wheel rates are tick deltas over (t - 10 ms, t]: compare with truth at mid-interval.
+    t = ds.wheels[1:, 0] - 0.005
+    idx = np.searchsorted(truth[:, 0], t - 1e-9)
+    np.testing.assert_allclose(truth[idx, 0], t, atol=1e-9)
     euler = np.radians(truth[idx, 7:10])
     c_bn = dcm_from_euler(euler)
     v_body = np.einsum("kji,kj->ki", c_bn, truth[idx, 4:7])
@@ -142,13 +143,14 @@ def test_wheel_speeds_times_radius_match_the_truth_speed_at_the_rear_axle() -> N
     def smooth(x: np.ndarray) -> np.ndarray:
         return np.convolve(x, kernel, mode="valid")
 
-    wl, wr = ds.wheels[:, 1], ds.wheels[:, 2]
+    wl, wr = ds.wheels[1:, 1], ds.wheels[1:, 2]
     speed_wheels = smooth(vehicle.wheel_radius_m * (wl + wr) / 2)
     yaw_wheels = smooth(vehicle.wheel_radius_m * (wl - wr) / vehicle.rear_track_m)
     speed_truth = smooth(v_axle[:, 0])
     yaw_truth = smooth(w[:, 2])
-    assert np.abs(speed_wheels - speed_truth).max() < 5e-3 * max(speed_truth.max(), 1.0)
-    assert np.abs(yaw_wheels - yaw_truth).max() < 0.01
+    assert speed_truth.max() > 8.0
+    assert np.abs(speed_wheels - speed_truth).max() < 4e-3  # m/s; a tick per window is 2 mm/s
+    assert np.abs(yaw_wheels - yaw_truth).max() < 4e-3  # rad/s
     # Turning right (positive yaw rate) means the left wheel is the faster one.
     turning_right = yaw_truth > 0.2
     assert turning_right.any()

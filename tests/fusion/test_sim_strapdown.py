@@ -53,14 +53,17 @@ def _euler_quat(roll: float, pitch: float, yaw: float) -> Quat:
 
 def strapdown(imu: np.ndarray, truth0: np.ndarray, lat0: float, lon0: float, h0: float
               ) -> np.ndarray:
-    """Integrate averaged-increment IMU samples; returns (n, 3) lat, lon, h (rad, rad, m)."""
+    """Integrate averaged-increment IMU samples.
+
+    Returns (n, 10): lat, lon, h (rad, rad, m), vn, ve, vd (m/s), quaternion w, x, y, z.
+    """
     dt = float(imu[1, 0] - imu[0, 0])
     roll, pitch, yaw = np.radians(truth0[7:10])
     q = _euler_quat(float(roll), float(pitch), float(yaw))
     vn, ve, vd = (float(v) for v in truth0[4:7])
     lat, lon, h = lat0, lon0, h0
-    out = np.empty((imu.shape[0], 3))
-    out[0] = lat, lon, h
+    out = np.empty((imu.shape[0], 10))
+    out[0] = (lat, lon, h, vn, ve, vd, *q)
     for k in range(1, imu.shape[0]):
         _, ax, ay, az, gx, gy, gz = imu[k]
         rm, rn = radii_m(lat)
@@ -87,7 +90,7 @@ def strapdown(imu: np.ndarray, truth0: np.ndarray, lat0: float, lon0: float, h0:
         lon += 0.5 * (ve + new[1]) / ((rn + h) * math.cos(lat)) * dt
         h -= 0.5 * (vd + new[2]) * dt
         vn, ve, vd = new
-        out[k] = lat, lon, h
+        out[k] = (lat, lon, h, vn, ve, vd, *q)
     return out
 
 
@@ -106,5 +109,16 @@ def test_clean_imu_integrates_to_truth_over_the_whole_loop(ntu_clean: object) ->
     ned = geodetic_to_ned(geo[:, 0], geo[:, 1], geo[:, 2], lat0, lon0, h0)
     err = np.linalg.norm(ned - truth[:, 1:4], axis=1)
     assert err.max() < 0.5, f"strapdown leaves truth by {err.max():.3f} m"
+    # Velocity and attitude stay on truth too (this INS's own second-order error: ~2e-4 m/s).
+    assert np.abs(geo[:, 3:6] - truth[:, 4:7]).max() < 2e-3
+    q = geo[:, 6:10]
+    roll = np.arctan2(2 * (q[:, 0] * q[:, 1] + q[:, 2] * q[:, 3]),
+                      1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2))
+    pitch = np.arcsin(np.clip(2 * (q[:, 0] * q[:, 2] - q[:, 3] * q[:, 1]), -1, 1))
+    yaw = np.arctan2(2 * (q[:, 0] * q[:, 3] + q[:, 1] * q[:, 2]),
+                     1 - 2 * (q[:, 2] ** 2 + q[:, 3] ** 2))
+    att_err = np.stack([roll, pitch, yaw], axis=1) - np.radians(truth[:, 7:10])
+    att_err = (att_err + np.pi) % (2 * np.pi) - np.pi
+    assert np.abs(att_err).max() < 2e-6  # rad (measured ~2e-7 after five minutes)
     # The loop is long enough for a gyro error to show: 1 deg/h would cost metres.
     assert truth[-1, 0] > 280.0
