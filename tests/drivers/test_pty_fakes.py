@@ -299,3 +299,32 @@ def test_fake_command_line_process(tmp_path: Path) -> None:
     assert proc.returncode == 0, err
     assert "synthetic" in err
     assert not link.exists()
+
+
+def test_format_a_preset_over_a_pty(streams: Streams, runner_factory: Factory,
+                                    tmp_path: Path) -> None:
+    runner_factory(FakeDmars(streams.imu, preset="kvh-format-a", start_counter=100), "imu")
+    reader = DmarsReader(str(tmp_path / "imu"), preset="kvh-format-a")
+    try:
+        out = collect(reader.read, 0.5)
+    finally:
+        reader.close()
+    assert len(out) > 60
+    assert [s.counter for s in out] == [(out[0].counter + i) % 128 for i in range(len(out))]
+    first = out[0].counter
+    # float32 on the wire: values to float32 precision
+    i0 = next(i for i in range(128) if (100 + i) % 128 == first)
+    np.testing.assert_allclose([s.az for s in out[:20]], streams.imu[i0:i0 + 20, 3], rtol=1e-6)
+
+
+def test_kvh_binary_preset_over_a_pty(runner_factory: Factory, tmp_path: Path) -> None:
+    t = np.arange(5000) / 1000.0
+    yaw = np.column_stack([t, np.full(t.shape, -0.1)])
+    runner_factory(FakeKvh(yaw, preset="dsp-binary"), "kvh")
+    reader = KvhReader(str(tmp_path / "kvh"), preset="dsp-binary", mode="A")
+    try:
+        out = collect(reader.read, 0.6)
+    finally:
+        reader.close()
+    assert len(out) > 300
+    assert np.allclose([s.rate_rad_s for s in out[-100:]], -0.1, rtol=0.05)
