@@ -16,6 +16,9 @@ noisy run and replayed on each part; the script checks that the parts add up). C
 - ``grav``: |mean(output_z - reference_z)| in m/s² while stationary (alignment span);
 - ``latency``: samples (seconds) until an output sample is final.
 
+MCRA N=64 runs with the time constants of the paper (α' = α^(M'/M), L' = L·M/M', the default)
+and, for comparison, with the paper's per-frame α and L unchanged ("not rescaled").
+
 Means over seeds; the scenario ``stationary`` is 300 s, ``ntu-loop`` the 5-minute loop.
 """
 
@@ -140,6 +143,8 @@ def main() -> None:
         mcra_filter(f"MCRA paper N=700 δ={paper.delta:g}", paper),
         mcra_filter(f"MCRA N=64 δ={short.delta:g}", short),
         mcra_filter(f"MCRA N=64 δ={short_cal.delta:g} (1 % cal.)", short_cal),
+        # the paper's per-frame α and L at N = 64, i.e. time constants 11x shorter
+        mcra_filter("MCRA N=64 not rescaled", replace(short, reference_hop_s=short.hop / FS)),
         butterworth(5.0),
         butterworth(2.0),
         savgol(101, 3),
