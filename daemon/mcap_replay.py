@@ -19,7 +19,7 @@ from pathlib import Path
 
 from daemon.config import Config, config_from_dict
 from daemon.mcap_read import read_recording
-from daemon.navcore import NavCore, make_pipeline
+from daemon.navcore import NavCore, make_core
 from daemon.pose_json import encode_pose
 from daemon.sample_codec import decode_sample
 from daemon.zenoh_io import parse_set_pose
@@ -86,7 +86,7 @@ def replay_recording(paths: Iterable[Path]) -> ReplayResult:
         result.complete &= rec.complete
         if core is None:
             cfg = config_of(rec.metadata, str(path))
-            core = NavCore(cfg, make_pipeline(cfg))
+            core = make_core(cfg, float(rec.metadata.get("time_scale", "1")))
             prefix = cfg.zenoh.prefix.rstrip("/")
         pose_topic = f"{prefix}/pose"
         for m in rec.messages:

@@ -26,6 +26,9 @@ log = logging.getLogger(__name__)
 
 Sample = ImuSample | YawGyroSample | WheelSample
 
+# An aiding sensor silent (or invalid) this long in device time makes the solution degraded.
+AIDING_TIMEOUT_S = 0.25
+
 
 class PipelineLike(Protocol):
     def push_imu(self, sample: ImuSample) -> Any: ...
@@ -33,11 +36,17 @@ class PipelineLike(Protocol):
     def push_wheels(self, sample: WheelSample) -> Any: ...
 
 
-def make_pipeline(cfg: Config) -> PipelineLike:
+def make_pipeline(cfg: Config, time_scale: float = 1.0) -> PipelineLike:
     """The INS pipeline (fusion.pipeline) configured from the daemon configuration."""
     from daemon.pipeline_factory import pipeline_from_config
 
-    return pipeline_from_config(cfg)
+    return pipeline_from_config(cfg, time_scale)
+
+
+def make_core(cfg: Config, time_scale: float = 1.0) -> NavCore:
+    """The core the service runs, and replay rebuilds (same configuration, same scale)."""
+    scale = max(1.0, time_scale)
+    return NavCore(cfg, make_pipeline(cfg, scale), aiding_timeout_s=AIDING_TIMEOUT_S * scale)
 
 
 def _estimates(out: Any) -> list[Estimate]:
@@ -86,7 +95,7 @@ class CoreCounters:
 class NavCore:
     cfg: Config
     pipeline: PipelineLike
-    aiding_timeout_s: float = 0.25
+    aiding_timeout_s: float = AIDING_TIMEOUT_S
     counters: CoreCounters = field(default_factory=CoreCounters)
     state: NavState = NavState.INITIALIZING
     problems: dict[str, str] = field(default_factory=dict)

@@ -34,7 +34,9 @@ def _mcra_params(cfg: Config) -> Any:
     return McraParams(**values)
 
 
-def pipeline_from_config(cfg: Config) -> Any:
+def pipeline_from_config(cfg: Config, time_scale: float = 1.0) -> Any:
+    """``time_scale``: the bench speed factor; host delays count ``time_scale`` times more in
+    device time, so the reorder window grows with it (1 on a truck)."""
     try:
         from fusion.ekf import FilterParams
         from fusion.pipeline import PassThrough, Pipeline, PipelineConfig
@@ -52,6 +54,7 @@ def pipeline_from_config(cfg: Config) -> Any:
         imu_rate_hz=cfg.sensors.imu_rate_hz,
         mcra=cfg.fusion.mcra.enabled,
     )
+    pc.reorder_window_s *= max(1.0, time_scale)
     if cfg.fusion.mcra.enabled:
         from fusion.mcra import Mcra
 

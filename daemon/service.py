@@ -13,6 +13,12 @@ Threads and what they own:
 
 Test hook (documented, off unless ``AIDED_INS_TEST_HOOKS=1``): SIGUSR1 stalls the fusion loop
 for ``AIDED_INS_STALL_S`` seconds (default 5), to show the watchdog stops.
+
+Bench time scale (``AIDED_INS_BENCH_SPEED``, default 1; with ``AIDED_INS_BENCH_EPOCH``, host
+monotonic s): when the fake devices run ``speed`` times faster than real time, the readers'
+counter clocks run at ``speed`` times the device rates and every sample time becomes
+``epoch + (t - epoch) * speed``, so the fusion sees device time (the INS integrates with the
+device's sample interval) and ``t - epoch`` is simulator time. Never set on a truck.
 """
 
 from __future__ import annotations
@@ -26,12 +32,12 @@ import signal
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol
 
 from daemon.config import Config
-from daemon.navcore import NavCore, Sample, make_pipeline
+from daemon.navcore import Sample, make_core
 from daemon.notify import Notifier
 from daemon.pose_json import encode_pose
 from daemon.sample_codec import encode_sample
@@ -62,6 +68,11 @@ class ServiceOptions:
     watchdog_period_s: float | None = None  # None: from WATCHDOG_USEC, else 1 s
     test_hooks: bool = field(default_factory=lambda: os.environ.get("AIDED_INS_TEST_HOOKS") == "1")
     stall_s: float = field(default_factory=lambda: float(os.environ.get("AIDED_INS_STALL_S", "5")))
+    time_scale: float = field(
+        default_factory=lambda: float(os.environ.get("AIDED_INS_BENCH_SPEED", "1")))
+    time_epoch: float | None = field(default_factory=lambda: (
+        float(os.environ["AIDED_INS_BENCH_EPOCH"]) if "AIDED_INS_BENCH_EPOCH" in os.environ
+        else None))
 
 
 def make_readers(cfg: Config, raw_sink: Callable[[str, float, bytes], None] | None,
@@ -96,6 +107,17 @@ def make_readers(cfg: Config, raw_sink: Callable[[str, float, bytes], None] | No
     return readers
 
 
+def _scale_clocks(readers: dict[str, Reader], scale: float) -> None:
+    from drivers.timing import CounterClock
+
+    for reader in readers.values():
+        c = getattr(reader, "clock", None)
+        if isinstance(c, CounterClock):
+            reader.clock = CounterClock(  # type: ignore[attr-defined]
+                c.nominal_rate_hz * scale, window_s=c.window_s, latency_s=c.latency_s,
+                learn_rate=c.learn_rate, rate_window_s=c.rate_window_s)
+
+
 class Service:
     """``start()``, then ``wait()`` until ``stop()`` (signals call it), then ``close()``."""
 
@@ -111,7 +133,7 @@ class Service:
             self.opts.queue_batches)
         self._set_pose: queue.SimpleQueue[SetPose] = queue.SimpleQueue()
         self.dropped_batches = 0
-        self.core = NavCore(cfg, make_pipeline(cfg))
+        self.core = make_core(cfg, self.opts.time_scale)
         self.state = NavState.INITIALIZING
         self._lock = threading.Lock()
         self._status_json = b"{}"
@@ -119,6 +141,7 @@ class Service:
         self._utc_offset = _utc_offset_s()
         self._last_imu_wall = -math.inf
         self._started = time.monotonic()
+        self._epoch = self.opts.time_epoch if self.opts.time_epoch is not None else self._started
         self._ready_sent = False
         self._last_watchdog = -math.inf
         self._stall_until = 0.0
@@ -146,13 +169,18 @@ class Service:
             rc = self.cfg.recording
             self.recorder = Recorder(Path(rc.directory), int(rc.max_file_mb * 1e6),
                                      rc.flush_interval_s,
-                                     {"config": self.config_text, "format": "aided-ins 1"},
+                                     {"config": self.config_text, "format": "aided-ins 1",
+                                      "time_scale": repr(self.opts.time_scale)},
                                      prefix=z.prefix)
         rec = self.recorder
         raw_sink = (lambda name, t, data: rec.raw(name, round(t * 1e9), data)) if rec else None
         can_sink = ((lambda t, aid, data: rec.can(round(t * 1e9), aid, data))
                     if rec else None)
         self.readers = make_readers(self.cfg, raw_sink, can_sink)
+        if self.opts.time_scale != 1.0:
+            _scale_clocks(self.readers, self.opts.time_scale)
+            log.warning("bench time scale %.3g: sample times are device time",
+                        self.opts.time_scale)
         for name, reader in self.readers.items():
             self._spawn(f"read-{name}", self._read_loop, name, reader)
         self._spawn("fusion", self._fusion_loop)
@@ -260,6 +288,10 @@ class Service:
         t_ns = time.monotonic_ns()
         if name == "imu":
             self._last_imu_wall = time.monotonic()
+        scale = self.opts.time_scale
+        if scale != 1.0:
+            e = self._epoch
+            samples = [replace(s, t=e + (s.t - e) * scale) for s in samples]
         for s in samples:
             if rec is not None:
                 rec.samples(t_ns, encode_sample(s))
@@ -289,7 +321,6 @@ class Service:
             log.info("state %s -> %s%s", prev, state, self._reasons_text())
             if state is NavState.LOST and self.core.last_estimate is not None:
                 # Tell pose subscribers that the last pose is no longer a solution.
-                from dataclasses import replace
                 self._publish(replace(self.core.last_estimate, state=NavState.LOST))
         if not self._ready_sent and state in (NavState.NAVIGATING, NavState.DEGRADED):
             self._ready_sent = True
@@ -371,4 +402,6 @@ class Service:
             },
             "set_pose_rejected": self.zenoh.set_pose_rejected if self.zenoh else 0,
         }
+        if self.opts.time_scale != 1.0:
+            status["bench"] = {"time_scale": self.opts.time_scale, "epoch": self._epoch}
         return json.dumps(status, default=str).encode()
