@@ -81,9 +81,13 @@ class WheelReader:
             kwargs["bitrate"] = self.bitrate
         try:
             bus = can.Bus(interface=self.interface, channel=self.channel, **kwargs)
-            bus.set_filters([{"can_id": self.codec.frame_id,
-                              "can_mask": 0x1FFFFFFF if self.codec.is_extended else 0x7FF,
-                              "extended": self.codec.is_extended}])
+            if self.interface == "socketcan":
+                # kernel-side: other traffic never wakes the reader; error frames pass by the
+                # separate error filter. Elsewhere python-can filters in software and would
+                # drop error frames too, so the codec ignores foreign identifiers instead.
+                bus.set_filters([{"can_id": self.codec.frame_id,
+                                  "can_mask": 0x1FFFFFFF if self.codec.is_extended else 0x7FF,
+                                  "extended": self.codec.is_extended}])
         except Exception as exc:  # python-can raises many types (CanError, OSError, ...)
             self._next_try = now + self._backoff
             self._backoff = min(self._backoff * 2, self.backoff_max_s)

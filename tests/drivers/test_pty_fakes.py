@@ -249,11 +249,14 @@ def test_wheel_reader_on_a_virtual_bus(streams: Streams) -> None:
             sender.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False))
         sender.send(can.Message(arbitration_id=0x20000080, is_error_frame=True,
                                 is_extended_id=True))
+        sender.send(can.Message(arbitration_id=0x123, data=b"\x01"))  # someone else's frame
         out = collect(reader.read, 0.2)
     finally:
         sender.shutdown()
         reader.close()
     assert len(out) == 50 and sum(s.valid for s in out) == 49
+    h = reader.health()
+    assert h.error_frames == 1 and h.bus_off == 0
     want = np.diff(np.floor(streams.ticks[:50, 1])) * 2 * math.pi * 100 / 2048
     np.testing.assert_allclose([s.left_rad_s for s in out[1:]], want, rtol=0.05, atol=0.05)
 
