@@ -22,7 +22,7 @@ import numpy as np
 
 from fusion.dataset import Dataset, DatasetMeta, FloatArray, Origin, SensorSpecs, VehicleGeometry
 from fusion.sim_ideal import ideal_outputs
-from fusion.sim_scenarios import ntu_loop, stationary, straight
+from fusion.sim_scenarios import figure_eight, ntu_loop, stationary, straight
 from fusion.sim_sensors import (
     DrawnValues,
     SensorErrors,
@@ -36,7 +36,7 @@ from fusion.sim_trajectory import Trajectory
 
 __all__ = ["SCENARIOS", "DrawnValues", "SensorErrors", "SimRun", "SlipEpisode", "simulate"]
 
-SCENARIOS = ("ntu-loop", "stationary", "straight")
+SCENARIOS = ("ntu-loop", "stationary", "straight", "figure-eight")
 
 IMU_RATE_HZ = 200.0
 DECIMATE = 2  # the KVH and the wheel node run at 100 Hz, every second IMU instant
@@ -61,6 +61,8 @@ def _scenario(name: str, duration_s: float | None) -> tuple[Trajectory, float]:
         return stationary(600.0 if duration_s is None else duration_s)
     if name == "straight":
         return straight()
+    if name == "figure-eight":
+        return figure_eight()
     raise ValueError(f"unknown scenario {name!r}; choose one of {', '.join(SCENARIOS)}")
 
 

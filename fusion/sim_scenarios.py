@@ -7,6 +7,7 @@
   started, then stands 10 s.
 - ``stationary``: parked on a slight slope with the engine idling (noise, Allan deviation).
 - ``straight``: 30 s stationary, then a 2 km straight road over one hill at up to 15 m/s.
+- ``figure-eight``: 30 s stationary, then three figure eights of two 20 m circles at 6 m/s.
 """
 
 from __future__ import annotations
@@ -106,5 +107,30 @@ def straight() -> tuple[Trajectory, float]:
     bank = Fourier(length, (2,), (np.radians(0.5),), (0.0,))
     traj = Trajectory(speed=speed, curvature=SmoothSteps(np.array([0.0, length]), np.zeros(2)),
                       height=height, bank=bank, heading0_rad=np.radians(60.0),
+                      duration_s=float(speed.x[-1]), loop_length_m=length)
+    return traj, alignment
+
+
+def figure_eight(laps: int = 3) -> tuple[Trajectory, float]:
+    """30 s stationary, then ``laps`` figure eights of two 20 m circles at 6 m/s, gently
+    rolling ground (1.5 m per lap); yaw rate swings between +-0.3 rad/s (heading and gyro
+    scale observability)."""
+    alignment = 30.0
+    heading0 = np.radians(45.0)
+    lap: list[Segment] = [Straight(30.0), Turn(270.0, 20.0, 10.0), Straight(30.0),
+                          Turn(-270.0, 20.0, 10.0)]
+    lap = close_loop(lap, heading0, (0, 2))
+    xs, ks, starts = curvature_knots(lap * laps)
+    length = starts[-1]
+    plan = SpeedPlan()
+    plan.wait(alignment)
+    plan.ramp(6.0, 6.0)
+    plan.ramp_arriving(0.0, 6.0, length)
+    plan.wait(10.0)
+    speed = plan.build()
+    height = Fourier(length, (laps,), (0.75,), (0.0,))
+    bank = Fourier(length, (2 * laps,), (np.radians(0.5),), (0.0,))
+    traj = Trajectory(speed=speed, curvature=SmoothSteps(xs, ks), height=height, bank=bank,
+                      heading0_rad=heading0, superelevation_m=np.radians(1.0) * 20.0,
                       duration_s=float(speed.x[-1]), loop_length_m=length)
     return traj, alignment

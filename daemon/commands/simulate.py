@@ -9,12 +9,14 @@ from pathlib import Path
 NAME = "simulate"
 HELP = "simulate a truck run (ground truth and sensor data with errors) into a dataset directory"
 
-_SCENARIOS = ("ntu-loop", "stationary", "straight")  # fusion.sim.SCENARIOS, kept light here
+# fusion.sim.SCENARIOS, repeated so that `--help` need not import numpy (a test compares).
+_SCENARIOS = ("ntu-loop", "stationary", "straight", "figure-eight")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenario", default="ntu-loop", choices=_SCENARIOS,
-                        help="run to simulate (default: ntu-loop)")
+    # Checked in run() rather than by argparse, so a bad name exits 64 (EX_USAGE).
+    parser.add_argument("--scenario", default="ntu-loop", metavar="NAME",
+                        help=f"run to simulate: {', '.join(_SCENARIOS)} (default: ntu-loop)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     parser.add_argument("--out", type=Path, required=True, help="dataset directory to write")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
@@ -30,7 +32,8 @@ def run(args: argparse.Namespace) -> int:
     from fusion.sim import SCENARIOS, SensorErrors, simulate
 
     if args.scenario not in SCENARIOS:
-        print(f"aided-ins simulate: unknown scenario {args.scenario!r}", file=sys.stderr)
+        print(f"aided-ins simulate: unknown scenario {args.scenario!r}; choose one of "
+              f"{', '.join(SCENARIOS)}", file=sys.stderr)
         return 64
     if args.duration is not None and (args.scenario != "stationary" or args.duration <= 0):
         print("aided-ins simulate: --duration needs --scenario stationary and a positive value",

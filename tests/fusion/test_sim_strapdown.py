@@ -94,18 +94,15 @@ def strapdown(imu: np.ndarray, truth0: np.ndarray, lat0: float, lon0: float, h0:
     return out
 
 
-@pytest.fixture(scope="module")
-def ntu_clean() -> object:
-    return simulate("ntu-loop", seed=3, errors=SensorErrors.none())
-
-
-def test_clean_imu_integrates_to_truth_over_the_whole_loop(ntu_clean: object) -> None:
-    run = ntu_clean
-    meta = run.dataset.meta  # type: ignore[attr-defined]
-    truth = run.dataset.truth  # type: ignore[attr-defined]
+@pytest.mark.parametrize("scenario", ["ntu-loop", "figure-eight"])
+def test_clean_imu_integrates_to_truth_over_the_whole_run(scenario: str) -> None:
+    run = simulate(scenario, seed=3, errors=SensorErrors.none())
+    meta = run.dataset.meta
+    truth = run.dataset.truth
+    assert truth is not None
     lat0, lon0 = math.radians(meta.origin.latitude_deg), math.radians(meta.origin.longitude_deg)
     h0 = meta.origin.height_m
-    geo = strapdown(run.clean_imu, truth[0], lat0, lon0, h0)  # type: ignore[attr-defined]
+    geo = strapdown(run.clean_imu, truth[0], lat0, lon0, h0)
     ned = geodetic_to_ned(geo[:, 0], geo[:, 1], geo[:, 2], lat0, lon0, h0)
     err = np.linalg.norm(ned - truth[:, 1:4], axis=1)
     assert err.max() < 0.5, f"strapdown leaves truth by {err.max():.3f} m"
@@ -120,5 +117,17 @@ def test_clean_imu_integrates_to_truth_over_the_whole_loop(ntu_clean: object) ->
     att_err = np.stack([roll, pitch, yaw], axis=1) - np.radians(truth[:, 7:10])
     att_err = (att_err + np.pi) % (2 * np.pi) - np.pi
     assert np.abs(att_err).max() < 2e-6  # rad (measured ~2e-7 after five minutes)
-    # The loop is long enough for a gyro error to show: 1 deg/h would cost metres.
-    assert truth[-1, 0] > 280.0
+    assert truth[-1, 0] > 180.0
+
+
+def test_the_strapdown_check_would_see_a_tiny_gyro_error() -> None:
+    """0.5 deg/h on the roll gyro (a tenth of the DMARS bias) breaks the 0.5 m bound."""
+    run = simulate("ntu-loop", seed=3, errors=SensorErrors.none())
+    meta, truth = run.dataset.meta, run.dataset.truth
+    assert truth is not None
+    imu = run.clean_imu.copy()
+    imu[:, 4] += math.radians(0.5) / 3600
+    lat0, lon0 = math.radians(meta.origin.latitude_deg), math.radians(meta.origin.longitude_deg)
+    geo = strapdown(imu, truth[0], lat0, lon0, meta.origin.height_m)
+    ned = geodetic_to_ned(geo[:, 0], geo[:, 1], geo[:, 2], lat0, lon0, meta.origin.height_m)
+    assert np.linalg.norm(ned[-1] - truth[-1, 1:4]) > 5.0
