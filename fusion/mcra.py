@@ -466,6 +466,10 @@ class Mcra:
             np.subtract(1.0, self._gain_track[self._frames].T, out=R)
         elif self._fixed_gain is not None:
             R.fill(1.0 - self._fixed_gain)
+        elif self._flushed and self._frames >= 2:
+            # The frames that flush() pads with zeros hold the gains of the last full frame: a
+            # truncated frame smears every tone into bins whose noise estimate is low.
+            pass
         else:
             # Magnitude subtraction |Y| - sqrt(λ(l)): R = min(sqrt(λ/|Y|²), 1 - floor). λ(l) is
             # estimated from the frames before this one, so a transient does not remove itself.

@@ -103,6 +103,14 @@ def test_gravity_survives() -> None:
     assert np.mean((y - clean) ** 2) < 0.3 * np.mean((noisy - clean) ** 2)
 
 
+def test_flushed_tail_is_reduced_like_the_rest() -> None:
+    clean, noisy = _level_imu(100.0 + 123 / FS, seed=12)  # ends inside a hop
+    err = Mcra(PAPER).batch(noisy) - clean
+    tail = np.sqrt(np.mean(err[-PAPER.hop:] ** 2))
+    middle = np.sqrt(np.mean(err[-20 * PAPER.frame_len:-2 * PAPER.frame_len] ** 2))
+    assert tail < 1.2 * middle, f"tail {tail:.4f} vs middle {middle:.4f} m/s² RMS"
+
+
 def test_gravity_is_learned_as_noise_without_low_band_protection() -> None:
     """The trap the protection exists for: plain MCRA subtracts gravity."""
     _, noisy = _level_imu(120.0, seed=11)
