@@ -42,8 +42,8 @@ _MPS_SQRT_H = 1.0 / 60.0  # m/s/sqrt(h) -> m/s/sqrt(s) = (m/s²)/sqrt(Hz)
 
 # Seed streams, one per error source (append only, so old seeds keep their meaning).
 (_S_GYRO_BIAS, _S_GYRO_DRIFT, _S_GYRO_WHITE, _S_ACCEL_BIAS, _S_ACCEL_DRIFT, _S_ACCEL_WHITE,
- _S_VIBRATION, _S_ROAD, _S_KVH, _S_WHEELS) = range(10)
-_STREAMS = 10
+ _S_VIBRATION, _S_ROAD, _S_KVH_BIAS, _S_WHEELS, _S_KVH_WHITE) = range(11)
+_STREAMS = 11
 
 
 @dataclass(slots=True, frozen=True)
@@ -134,7 +134,8 @@ def draw_constants(errors: SensorErrors, seed: int, wheel_radius_m: float) -> Dr
     return DrawnValues(
         gyro_bias_rad_s=rng[_S_GYRO_BIAS].normal(0.0, errors.gyro_bias_deg_h * _DEG_H, 3),
         accel_bias_mps2=rng[_S_ACCEL_BIAS].normal(0.0, errors.accel_bias_mps2, 3),
-        yaw_gyro_bias_rad_s=float(rng[_S_KVH].normal(0.0, errors.yaw_gyro_bias_deg_h * _DEG_H)),
+        yaw_gyro_bias_rad_s=float(rng[_S_KVH_BIAS].normal(0.0,
+                                                          errors.yaw_gyro_bias_deg_h * _DEG_H)),
         wheel_radius_left_m=wheel_radius_m * (1.0 + common + diff / 2.0),
         wheel_radius_right_m=wheel_radius_m * (1.0 + common - diff / 2.0),
         tick_offset=rng[_S_WHEELS].uniform(0.0, 65536.0, 2),
@@ -227,8 +228,7 @@ def imu_with_errors(errors: SensorErrors, drawn: DrawnValues, seed: int, t: Floa
 
 def yaw_gyro_with_errors(errors: SensorErrors, drawn: DrawnValues, seed: int,
                          rate_clean: FloatArray, dt: float) -> FloatArray:
-    rng = _streams(seed)[_S_KVH]
-    rng.normal()  # the bias draw in draw_constants used this stream's first value
+    rng = _streams(seed)[_S_KVH_WHITE]
     white = rng.normal(0.0, errors.yaw_gyro_arw_deg_sqrt_h * _DEG_SQRT_H / np.sqrt(dt),
                        rate_clean.size)
     rate = rate_clean + drawn.yaw_gyro_bias_rad_s + white
