@@ -130,7 +130,7 @@ def ideal_outputs(traj: Trajectory, vehicle: VehicleGeometry, radius_left_m: flo
     lat_i, lon_i, h_i = lat_o + dlat, lon_o + dlon, h_o + dh
 
     # Gravity at the IMU point is along its own ellipsoid normal; express it in O's NED frame
-    # (the frames differ by ~2e-7 rad, which would otherwise tilt gravity measurably).
+    # (the frames differ by ~2e-7 rad; ignoring that costs a strapdown ~5 cm over the loop).
     down_i = -np.stack([np.cos(lat_i) * np.cos(lon_i), np.cos(lat_i) * np.sin(lon_i),
                         np.sin(lat_i)], axis=-1)
     m_o = _ecef_to_ned_rows(lat_o, lon_o)
