@@ -9,8 +9,10 @@ import numpy as np
 import pytest
 
 from daemon.dataset_files import read_dataset, write_dataset
-from fusion.dataset import IMU_COLUMNS, TRUTH_COLUMNS, VehicleGeometry
+from fusion.dataset import IMU_COLUMNS, TRUTH_COLUMNS, Origin, VehicleGeometry
 from fusion.sim import SCENARIOS, SensorErrors, SimRun, SlipEpisode, simulate
+from fusion.sim_ideal import ideal_outputs
+from fusion.sim_scenarios import ntu_loop
 from fusion.sim_trajectory import SmoothSteps, Trajectory, dcm_from_euler, evaluate
 
 
@@ -84,7 +86,7 @@ def test_truth_velocity_is_the_derivative_of_truth_position(ntu: SimRun) -> None
 
 def test_attitude_rates_are_consistent_with_euler_angles() -> None:
     """Body rates from the trajectory equal the rotation between neighbouring DCMs."""
-    run_traj = simulate("ntu-loop", errors=SensorErrors.none()).trajectory
+    run_traj, _ = ntu_loop()
     t = np.linspace(61.0, 280.0, 4000)
     h = 1e-4
     kin = evaluate(run_traj, t)
@@ -219,11 +221,9 @@ def test_straight_scenario_goes_straight() -> None:
 
 
 def test_trajectory_must_start_stationary() -> None:
-    base = simulate("stationary", duration_s=2.0).trajectory
+    base, _ = ntu_loop()
     moving = Trajectory(speed=SmoothSteps(np.array([0.0, 1.0]), np.array([1.0, 1.0])),
                         curvature=base.curvature, height=base.height, bank=base.bank,
                         heading0_rad=0.0, duration_s=1.0)
-    from fusion.sim_ideal import ideal_outputs
     with pytest.raises(ValueError, match="stationary"):
-        ideal_outputs(moving, VehicleGeometry(), 0.36, 0.36, simulate(
-            "stationary", duration_s=2.0).dataset.meta.origin, 10, 0.005)
+        ideal_outputs(moving, VehicleGeometry(), 0.36, 0.36, Origin(), 10, 0.005)
