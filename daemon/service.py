@@ -42,7 +42,7 @@ from daemon.notify import Notifier
 from daemon.pose_json import encode_pose
 from daemon.sample_codec import encode_sample
 from daemon.zenoh_io import SetPose
-from fusion.measurements import Estimate, NavState
+from fusion.measurements import Estimate, NavState, WheelSample, YawGyroSample
 
 log = logging.getLogger(__name__)
 
@@ -105,6 +105,12 @@ def make_readers(cfg: Config, raw_sink: Callable[[str, float, bytes], None] | No
         readers["wheels"] = WheelReader(w.interface, w.channel, w.bitrate, w.dbc or None,
                                         signals, cfg.vehicle.ticks_per_rev, raw_sink=can_sink)
     return readers
+
+
+def _pipeline_counters(pipeline: Any) -> dict[str, Any]:
+    counters = getattr(pipeline, "counters", None)
+    as_dict = getattr(counters, "as_dict", None)
+    return dict(as_dict()) if callable(as_dict) else {}
 
 
 def _scale_clocks(readers: dict[str, Reader], scale: float) -> None:
@@ -288,15 +294,27 @@ class Service:
         t_ns = time.monotonic_ns()
         if name == "imu":
             self._last_imu_wall = time.monotonic()
-        scale = self.opts.time_scale
-        if scale != 1.0:
-            e = self._epoch
-            samples = [replace(s, t=e + (s.t - e) * scale) for s in samples]
+        if self.opts.time_scale != 1.0:
+            samples = self._to_device_time(name, samples)
         for s in samples:
             if rec is not None:
                 rec.samples(t_ns, encode_sample(s))
             for est in self.core.push(s):
                 self._publish(est)
+
+    def _to_device_time(self, name: str, samples: list[Sample]) -> list[Sample]:
+        """Bench time scale: host times to device times; rates the transports formed from
+        host intervals (wheel ticks, KVH angle modes) back to device rates."""
+        scale = self.opts.time_scale
+        e = self._epoch
+        if name == "wheels":
+            return [replace(s, t=e + (s.t - e) * scale, left_rad_s=s.left_rad_s / scale,
+                            right_rad_s=s.right_rad_s / scale)
+                    for s in samples if isinstance(s, WheelSample)]
+        if name == "yaw_gyro" and self.cfg.devices.yaw_gyro.mode != "R":
+            return [replace(s, t=e + (s.t - e) * scale, rate_rad_s=s.rate_rad_s / scale)
+                    for s in samples if isinstance(s, YawGyroSample)]
+        return [replace(s, t=e + (s.t - e) * scale) for s in samples]
 
     def _publish(self, est: Estimate) -> None:
         payload = encode_pose(est, self._seq, self._utc_offset)
@@ -392,6 +410,7 @@ class Service:
                                      if est is not None else None),
                 "std_yaw_deg": math.degrees(est.std_yaw_rad) if est is not None else None,
             },
+            "pipeline": _pipeline_counters(self.core.pipeline),
             "recording": {
                 "enabled": rec is not None,
                 "active": bool(rec is not None and rec.active),
