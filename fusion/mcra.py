@@ -16,9 +16,10 @@ Frames and exactness
 Low-band protection
     Gravity and the vehicle's slow specific force are the most stationary part of an accelerometer
     signal, so plain MCRA learns them as noise and subtracts them. A slow causal baseline (2nd-order
-    Butterworth low-pass at ``low_cut_hz``, started at steady state on the first sample) is taken
-    out before the STFT, the gain is held at one for bins below ``low_cut_hz``, and because
-    ``y = x - c`` the baseline is implicitly added back untouched. ``low_cut_hz = 0`` disables it.
+    Butterworth low-pass at ``low_cut_hz``, started at steady state on the mean of the first hop)
+    is taken out before the STFT, the gain is held at one for bins below ``low_cut_hz``, and
+    because ``y = x - c`` the baseline is implicitly added back untouched. ``low_cut_hz = 0``
+    disables it.
 
 Deviations from the paper's printed equations (see DESIGN.md 4.1)
     - Smoothing, minima and the presence test work on the *power* |Y|², as in Cohen's MCRA (the
@@ -389,8 +390,10 @@ class Mcra:
         if real:
             block = rows[:real]
             if self._ba is not None:
-                if self._zi is None:
-                    self._zi = self._zi0[:, None] * block[0][None, :]
+                if self._zi is None:  # steady state on the mean of the first hop (not on
+                    # one noisy sample, whose offset would decay through the first frames)
+                    first = block[:min(real, self.params.hop)].mean(axis=0)
+                    self._zi = self._zi0[:, None] * first[None, :]
                 base, self._zi = signal.lfilter(self._ba[0], self._ba[1], block, axis=0,
                                                 zi=self._zi)
                 np.subtract(block.T, base.T, out=resid[:, :real])
@@ -443,7 +446,7 @@ class Mcra:
             np.multiply(Sf, 0.5, out=S)
             Smin[:] = S
             Stmp[:] = S
-            np.multiply(P, 2.0, out=self._lam)
+            self._lam[:] = S  # the frequency-smoothed power: less variance than |Y|²
         else:
             Sf *= 0.25 * (1.0 - self.alpha_s)
             S *= self.alpha_s

@@ -125,7 +125,8 @@ def test_slow_specific_force_below_the_cutoff_is_kept() -> None:
     sway = np.zeros_like(clean)
     sway[:, 0] = 0.3 * np.sin(2 * np.pi * 0.2 * t)
     _, kept = _split(PAPER, noisy + sway, sway, channels=3)
-    rms = np.sqrt(np.mean((kept[:, 0] - sway[:, 0]) ** 2))
+    after = 2 * PAPER.frame_len  # past the start-up (the first frame initialises MCRA)
+    rms = np.sqrt(np.mean((kept[after:, 0] - sway[after:, 0]) ** 2))
     assert rms < 0.003, f"sway distorted by {rms:.5f} m/s² RMS"
 
 
