@@ -227,3 +227,27 @@ def test_trajectory_must_start_stationary() -> None:
                         heading0_rad=0.0, duration_s=1.0)
     with pytest.raises(ValueError, match="stationary"):
         ideal_outputs(moving, VehicleGeometry(), 0.36, 0.36, Origin(), 10, 0.005)
+
+
+def test_parked_imu_senses_gravity_and_earth_rate_in_truth_attitude() -> None:
+    """What an alignment relies on: at rest, f = -C_n^b g and w = C_n^b w_ie (at the truth
+    attitude and latitude), so roll and pitch come from f and heading from gyrocompassing."""
+    from fusion.earth import OMEGA_IE_RAD_S, gravity_mps2
+
+    run = simulate("stationary", seed=1, errors=SensorErrors.none(), duration_s=5.0)
+    truth = run.dataset.truth
+    assert truth is not None
+    meta = run.dataset.meta
+    lat = np.radians(meta.origin.latitude_deg)
+    c_bn = dcm_from_euler(np.radians(truth[:1, 7:10]))[0]
+    g = gravity_mps2(lat, meta.origin.height_m)
+    np.testing.assert_allclose(run.clean_imu[:, 1:4], np.tile(c_bn.T @ [0, 0, -g], (1001, 1)),
+                               atol=1e-9)
+    w_ie = OMEGA_IE_RAD_S * np.array([np.cos(lat), 0.0, -np.sin(lat)])
+    np.testing.assert_allclose(run.clean_imu[:, 4:7], np.tile(c_bn.T @ w_ie, (1001, 1)),
+                               atol=1e-12)
+    f = run.clean_imu[0, 1:4]
+    assert np.degrees(np.arctan2(-f[1], -f[2])) == pytest.approx(truth[0, 7], abs=1e-7)
+    assert np.degrees(np.arctan2(f[0], np.hypot(f[1], f[2]))) == pytest.approx(truth[0, 8],
+                                                                               abs=1e-7)
+    assert abs(truth[0, 7]) > 0.5 and abs(truth[0, 8]) > 1.0  # parked on a slope
