@@ -37,6 +37,7 @@ class ReplayResult:
     recorded: list[bytes] = field(default_factory=list)  # the JSON the daemon published
     samples: int = 0
     complete: bool = True  # every file ended with its footer
+    same_code: bool = True  # the fusion sources are the ones that made the recording
 
     @property
     def identical(self) -> bool:
@@ -49,6 +50,19 @@ class ReplayResult:
         if len(self.poses) != len(self.recorded):
             return min(len(self.poses), len(self.recorded))
         return None
+
+
+def code_fingerprint() -> str:
+    """SHA-1 of the fusion package's sources: a replay with other code need not match."""
+    import hashlib
+
+    import fusion
+
+    h = hashlib.sha1()
+    for path in sorted(Path(fusion.__file__).parent.glob("*.py")):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
 
 
 def recording_files(paths: Sequence[Path]) -> list[Path]:
@@ -86,6 +100,8 @@ def replay_recording(paths: Iterable[Path]) -> ReplayResult:
         result.complete &= rec.complete
         if core is None:
             cfg = config_of(rec.metadata, str(path))
+            recorded_code = rec.metadata.get("fusion_sha1")
+            result.same_code = recorded_code is None or recorded_code == code_fingerprint()
             core = make_core(cfg, float(rec.metadata.get("time_scale", "1")))
             prefix = cfg.zenoh.prefix.rstrip("/")
         pose_topic = f"{prefix}/pose"
@@ -110,3 +126,39 @@ def replay_recording(paths: Iterable[Path]) -> ReplayResult:
         del result.poses[len(result.recorded):]
         del result.estimates[len(result.recorded):]
     return result
+
+
+def run_replay_command(inputs: Sequence[Path], out: Path, quiet: bool = False) -> int:
+    """``aided-ins replay FILE.mcap... --out OUT``: poses.csv of the replayed poses, and whether
+    they are identical to the published ones. Exit 0 identical, 65 bad or different data."""
+    import sys
+
+    import numpy as np
+
+    from daemon.dataset_files import write_csv
+    from fusion.dataset import POSES_COLUMNS
+    from fusion.pipeline import estimate_row
+
+    try:
+        result = replay_recording(inputs)
+    except (RecordingError, OSError, ValueError) as exc:
+        print(f"aided-ins replay: {exc}", file=sys.stderr)
+        return 65
+    rows = np.asarray([estimate_row(e) for e in result.estimates],
+                      dtype=np.float64).reshape(-1, len(POSES_COLUMNS))
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        write_csv(out / "poses.csv", POSES_COLUMNS, rows)
+    except OSError as exc:
+        print(f"aided-ins replay: cannot write {out}: {exc}", file=sys.stderr)
+        return 73
+    torn = "" if result.complete else " (recording cut short: compared up to its end)"
+    if result.identical:
+        print(f"{out / 'poses.csv'}: {len(result.poses)} poses from {result.samples} samples, "
+              f"identical to the {len(result.recorded)} published{torn}")
+        return 0
+    i = result.first_difference()
+    code = "" if result.same_code else " (the fusion code differs from the recording's)"
+    print(f"aided-ins replay: {len(result.poses)} replayed vs {len(result.recorded)} published "
+          f"poses; first difference at pose {i}{torn}{code}", file=sys.stderr)
+    return 65

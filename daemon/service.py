@@ -170,13 +170,15 @@ class Service:
         self.zenoh = NavZenoh(self._session, z.prefix, self.status_bytes, self._set_pose.put,
                               z.ros2_odometry_key)
         if self.cfg.recording.enabled:
+            from daemon.mcap_replay import code_fingerprint
             from daemon.recorder import Recorder
 
             rc = self.cfg.recording
             self.recorder = Recorder(Path(rc.directory), int(rc.max_file_mb * 1e6),
                                      rc.flush_interval_s,
                                      {"config": self.config_text, "format": "aided-ins 1",
-                                      "time_scale": repr(self.opts.time_scale)},
+                                      "time_scale": repr(self.opts.time_scale),
+                                      "fusion_sha1": code_fingerprint()},
                                      prefix=z.prefix)
         rec = self.recorder
         raw_sink = (lambda name, t, data: rec.raw(name, round(t * 1e9), data)) if rec else None

@@ -12,7 +12,9 @@ HELP = "replay a dataset directory through the fusion pipeline and write OUT/pos
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("dataset", type=Path, metavar="DIR", help="dataset directory")
+    parser.add_argument("dataset", type=Path, metavar="DIR",
+                        help="dataset directory, or a daemon recording (FILE.mcap or a "
+                             "directory of them)")
     parser.add_argument("--out", type=Path, required=True, metavar="OUT",
                         help="output directory (poses.csv and counters.json)")
     parser.add_argument("--mode", choices=("paper", "extended"), default="paper",
@@ -24,6 +26,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.dataset.suffix == ".mcap" or (args.dataset.is_dir()
+                                          and any(args.dataset.glob("*.mcap"))):
+        # A daemon recording (MCAP): daemon/mcap_replay.py replays and checks it.
+        from daemon.mcap_replay import run_replay_command
+
+        return run_replay_command([args.dataset], args.out, args.quiet)
     from daemon.dataset_files import DatasetError, read_dataset, write_csv
     from daemon.progress import Progress
     from fusion.dataset import POSES_COLUMNS
