@@ -314,12 +314,14 @@ class Mcra:
         row, col = (int(v) for v in np.argwhere(~np.isfinite(x))[0])
         raise ValueError(
             f"MCRA input channel {self.names[col]} sample {self._pushed + row} is "
-            f"{x[row, col]!r}; samples must be finite")
+            f"{float(x[row, col])!r}; samples must be finite")
 
     def push(self, x: FloatArray) -> FloatArray:
         """Add (n, channels) samples; return the (m, channels) samples that became final."""
         if self._flushed:
             raise RuntimeError("MCRA was flushed; make a new instance for a new stream")
+        if not isinstance(x, np.ndarray):
+            x = np.asarray(x, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != self.channels:
             raise ValueError(f"expected an (n, {self.channels}) array, got shape {x.shape}")
         if not np.isfinite(x).all():
