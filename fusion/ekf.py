@@ -64,17 +64,25 @@ class FilterParams:
     accel_bias: float = 0.01
     kvh_arw: float = 0.0667 * _DEG / 60.0
     kvh_bias: float = 1.0 * _DEG / _HOUR
-    # Bias instability as a random walk (unit/s/√s): the bias wanders by about its
-    # in-run stability over ``bias_time_s``.
+    # In-run bias drift (first-order Gauss-Markov one-sigma and correlation time), modelled
+    # as a random walk of density 2σ²/τ; the KVH bias wanders by its spec over ``bias_time_s``.
+    gyro_drift: float = 1.0 * _DEG / _HOUR
+    gyro_drift_tau_s: float = 300.0
+    accel_drift: float = 0.002
+    accel_drift_tau_s: float = 300.0
     bias_time_s: float = 3600.0
     # Paper mode has no bias states: the residual biases after alignment are spread into the
     # velocity and attitude process noise over ``paper_bias_time_s``.
     paper_bias_time_s: float = 60.0
-    position_rw: float = 0.0
+    # Tuning (not datasheet): vibration and MCRA's distortion of the specific force act as
+    # extra white acceleration noise (m/s²/√Hz); the road-contact constraint is violated by
+    # bumps; a little position noise covers the tangent-plane and lever-arm approximations.
+    vibration_accel: float = 0.002
+    position_rw: float = 0.01
     # Measurement noise of one wheel sample (the pipeline averages several).
     wheel_speed_std: float = 0.05
     lateral_std: float = 0.05
-    vertical_std: float = 0.05
+    vertical_std: float = 0.3
     yaw_std: float = 0.2 * _DEG
     kvh_yaw_std: float = 1e-4
     zupt_speed_std: float = 0.005
@@ -110,6 +118,10 @@ class FilterParams:
             kvh_arw=specs.yaw_gyro_arw_deg_sqrt_h * _DEG / 60.0,
             kvh_bias=specs.yaw_gyro_bias_deg_h * _DEG / _HOUR,
             wheel_scale_std=specs.wheel_radius_rel_std,
+            gyro_drift=getattr(specs, "gyro_bias_drift_deg_h", 1.0) * _DEG / _HOUR,
+            gyro_drift_tau_s=getattr(specs, "gyro_bias_drift_tau_s", 300.0),
+            accel_drift=getattr(specs, "accel_bias_drift_mps2", 0.002),
+            accel_drift_tau_s=getattr(specs, "accel_bias_drift_tau_s", 300.0),
             gate_chi2=30.0 if mode == "extended" else 0.0,
         )
         if not overrides:
@@ -135,7 +147,7 @@ class ErrorStateEkf:
         p0[A0 + 2] = params.init_heading_std ** 2
         q = np.zeros(n)
         q[P0:P0 + 3] = params.position_rw ** 2
-        q[V0:V0 + 3] = params.accel_vrw ** 2
+        q[V0:V0 + 3] = params.accel_vrw ** 2 + params.vibration_accel ** 2
         q[A0:A0 + 3] = params.gyro_arw ** 2
         if params.extended:
             p0[BG0:BG0 + 3] = gyro_bias_std ** 2
@@ -143,8 +155,8 @@ class ErrorStateEkf:
             p0[BK] = params.kvh_bias ** 2
             p0[EK] = params.init_heading_std ** 2
             p0[SC] = params.wheel_scale_std ** 2
-            q[BG0:BG0 + 3] = params.gyro_bias ** 2 / params.bias_time_s
-            q[BA0:BA0 + 3] = params.accel_bias ** 2 / params.bias_time_s
+            q[BG0:BG0 + 3] = 2.0 * params.gyro_drift ** 2 / params.gyro_drift_tau_s
+            q[BA0:BA0 + 3] = 2.0 * params.accel_drift ** 2 / params.accel_drift_tau_s
             q[BK] = params.kvh_bias ** 2 / params.bias_time_s
             q[EK] = params.kvh_arw ** 2
         else:

@@ -97,6 +97,12 @@ class PipelineConfig:
     update_every: int = 5
     # An IMU interval longer than this is a gap (counted, coasted through).
     max_gap_s: float = 0.05
+    # The predictor is re-based on the filter every this many filter steps, and after every
+    # update (re-basing later only means pre-integrating a little longer).
+    rebase_every: int = 10
+    # Gain of the running mean square of the predictor's difference from the filter (per
+    # re-base, ~20-40 per second).
+    predictor_var_gain: float = 0.01
     # A KVH sample older than this at update time does not aid the heading.
     yaw_stale_s: float = 0.2
     # No aiding fused for this long while navigating: state DEGRADED.
@@ -226,6 +232,14 @@ class Pipeline:
         self._std = (0.0,) * 9
         self._h = np.zeros((8, fp.states))
         self._published: tuple[float, ...] = ()
+        self._dirty = True  # the filter state was corrected since the last re-base
+        self._std_dirty = True  # the covariance changed since the standard deviations
+        # What the predictor published for each raw index, and the running mean square of its
+        # difference from the filter once the filter gets there (N, E, D, vN, vE, vD, yaw):
+        # the published pose's error is that difference plus the filter's own error.
+        self._pub_ring: list[tuple[float, ...]] = [()] * self._ring_size
+        self._pred_var = [0.0] * 7
+        self._since_rebase = 0
 
     # ------------------------------------------------------------------ public streaming API
     @property
@@ -381,7 +395,6 @@ class Pipeline:
             self.counters.yaw_late += 1
         self._pt_last = t
         self._ring[k % self._ring_size] = (*self._pq, *self._pu, *self._pw, t)
-        self._update_std()
         self._rebase()
         self.state = NavState.NAVIGATING
         log.info("aligned: roll %.3f deg pitch %.3f deg heading %.3f deg over %d samples",
@@ -435,6 +448,8 @@ class Pipeline:
         """Take the filter state at ``j`` as the predictor's base."""
         nav = self.nav
         assert nav is not None
+        self._dirty = False
+        self._since_rebase = 0
         ent = self._ring[self._j % self._ring_size]
         rw, rx, ry, rz = ent[0], -ent[1], -ent[2], -ent[3]  # R_jᵀ
         qw, qx, qy, qz = nav.qw, nav.qx, nav.qy, nav.qz
@@ -453,6 +468,21 @@ class Pipeline:
         ge = -(ad * vn - an * vd)
         gd = nav.g - (an * ve - ae * vn)
         pn, pe, pd = self._frame.ned(nav.lat, nav.lon, nav.h)
+        pub = self._pub_ring[self._j % self._ring_size]
+        if pub and pub[0] == self._j:
+            _, yaw = quat_euler(qw, qx, qy, qz)[1:]
+            dyaw = math.remainder(pub[7] - yaw, 2.0 * math.pi)
+            pv = self._pred_var
+            a = self.config.predictor_var_gain
+            for i, dv in enumerate((pub[1] - pn, pub[2] - pe, pub[3] - pd, pub[4] - nav.vn,
+                                    pub[5] - nav.ve, pub[6] - nav.vd, dyaw)):
+                e2 = dv * dv
+                # Quick to grow (motion starts), slow to forget.
+                pv[i] += (a * 10.0 if e2 > pv[i] else a) * (e2 - pv[i])
+            self._std_dirty = True
+        if self._std_dirty:
+            self._update_std()
+            self._std_dirty = False
         # Earth rate in the body frame, removed from the raw gyros by the predictor.
         c = quat_to_dcm(qw, qx, qy, qz)
         self._ebody = (c[0] * wn + c[6] * wd, c[1] * wn + c[7] * wd, c[2] * wn + c[8] * wd)
@@ -500,6 +530,7 @@ class Pipeline:
                 and self._tj - self._last_aid_t > self.config.degraded_after_s):
             self.state = NavState.DEGRADED
         self._published = row
+        self._pub_ring[k % self._ring_size] = (k, row[1], row[2], row[3], ovn, ove, ovd, yaw)
         return row
 
     def _estimate(self, r: tuple[float, ...]) -> Estimate:
@@ -540,7 +571,9 @@ class Pipeline:
             self._propagate()
         if not self.config.free:
             self._consume_aiding(t)
-        self._rebase()
+        self._since_rebase += 1
+        if self._dirty or self._since_rebase >= self.config.rebase_every:
+            self._rebase()
 
     def _propagate(self) -> None:
         nav, ekf = self.nav, self.ekf
@@ -557,7 +590,7 @@ class Pipeline:
         cf[0] = cf[1] = cf[2] = 0.0
         self._cov_dt = 0.0
         self._cov_n = 0
-        self._update_std()
+        self._std_dirty = True
 
     def _consume_aiding(self, t: float) -> None:
         wq, yq = self._wheel_q, self._yaw_q
@@ -596,8 +629,11 @@ class Pipeline:
         if self._extended:
             speed = 0.5 * r * (left + right)
             wx, wy, wz = self._wb
+            # The point that moves only along body x is the road contact under the axle
+            # centre, one wheel radius below it.
             vx, vy, vz = imu_velocity(speed * (1.0 + self._scale), wx, wy, wz,
-                                      geo.imu_forward_m, geo.imu_right_m, geo.imu_down_m)
+                                      geo.imu_forward_m, geo.imu_right_m,
+                                      geo.imu_down_m - r)
         else:
             speed = 0.5 * r * (left + right)
             vx, vy = planar_velocity(left, right, r, geo.rear_track_m, geo.imu_forward_m,
@@ -731,7 +767,7 @@ class Pipeline:
             self._bk -= d[BK]
             self._yaw_k -= d[EK]
             self._scale -= d[SC]
-        self._update_std()
+        self._dirty = self._std_dirty = True
 
     def _reset_window(self) -> None:
         self._acc_n = 0
@@ -751,7 +787,11 @@ class Pipeline:
                       [-math.tan(pitch) * cy, -math.tan(pitch) * sy, -1.0]])
         pa = a @ P[A0:A0 + 3, A0:A0 + 3] @ a.T
         att = np.sqrt(np.maximum(np.diag(pa), 0.0)).tolist()
-        self._std = (d[0], d[1], d[2], d[3], d[4], d[5], att[0], att[1], att[2])
+        pv = self._pred_var
+        self._std = (math.sqrt(d[0] ** 2 + pv[0]), math.sqrt(d[1] ** 2 + pv[1]),
+                     math.sqrt(d[2] ** 2 + pv[2]), math.sqrt(d[3] ** 2 + pv[3]),
+                     math.sqrt(d[4] ** 2 + pv[4]), math.sqrt(d[5] ** 2 + pv[5]),
+                     att[0], att[1], math.sqrt(att[2] ** 2 + pv[6]))
 
     # ------------------------------------------------------------------ diagnostics
     def biases(self) -> dict[str, float]:
