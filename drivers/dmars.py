@@ -12,8 +12,9 @@ Framing (the same decisions whatever way the stream is cut into chunks):
    skipped; with ``confirm_by_counter`` (weak 8-bit XOR) a candidate is accepted when its counter
    continues the last accepted frame's by 1..``max_gap``, or — without such a frame, after a
    counter jump or a device restart — when another valid candidate within ``lock_window`` bytes
-   continues *its* counter (two consistent frames make a lock). A random frame passes the XOR
-   one time in 256 but also has to hit a 32-bit counter, so random bytes give no frames;
+   continues *its* counter (two consistent frames make a lock) and no candidate in that window
+   continues the old counter. A random frame passes the XOR one time in 256 but also has to hit
+   a 32-bit counter, so random bytes give no frames;
 3. a run of frames back to back with counters +1 is accepted in one step (the common case).
 
 Statistics: ``checksum_failures`` counts frames whose sync was where the next frame was due but
@@ -188,12 +189,20 @@ class FrameCodec:
             if continues or not lay.confirm_by_counter:
                 accept = True
             else:
-                lo = int(np.searchsorted(pos, p + length))
+                complete = p + lay.lock_window + length <= n
                 hi = int(np.searchsorted(pos, p + lay.lock_window, side="right"))
+                if last is not None:
+                    # a frame further on that continues the old counter wins over this one
+                    d_last = (cnt[k + 1:hi] - last) % mod
+                    if np.any((d_last > 0) & (d_last <= lay.max_gap)):
+                        k += 1
+                        continue
+                lo = int(np.searchsorted(pos, p + length))
                 d = (cnt[lo:hi] - c) % mod
-                if np.any((d > 0) & (d <= lay.max_gap)):
+                confirmed = bool(np.any((d > 0) & (d <= lay.max_gap)))
+                if confirmed and (complete or last is None):
                     accept = True
-                elif p + lay.lock_window + length > n:
+                elif not complete:
                     stop = p  # cannot decide before more bytes arrive
                     break
             if not accept:

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from drivers.dmars import FrameCodec, ImuReading
@@ -237,3 +237,38 @@ def test_feed_block_matches_feed() -> None:
 def test_layout_table_drives_the_decoder() -> None:
     assert DMARS_19.record_dtype().itemsize == 19
     assert KVH_FORMAT_A.record_dtype().itemsize == 36
+
+
+@PROPS
+@given(n=st.integers(3, 80), seed=st.integers(0, 1000), data=st.data())
+def test_damage_costs_only_the_frames_it_touches(n: int, seed: int, data: st.DataObject) -> None:
+    stream, _ = frames(n, 77, seed)
+    hit = data.draw(st.sets(st.integers(2, n - 1), max_size=max(1, n // 4)))
+    pieces = []
+    for i in range(n):
+        frame = bytearray(stream[i * 19:(i + 1) * 19])
+        if i in hit:
+            at = data.draw(st.integers(0, 18))
+            if data.draw(st.booleans()):
+                frame[at] ^= data.draw(st.integers(1, 255))  # corrupted byte
+            else:
+                del frame[at]  # dropped byte
+        pieces.append(bytes(frame))
+    whole = b"".join(pieces)
+    start = 0
+    for i, piece in enumerate(pieces):
+        # a dropped byte that equals the next frame's sync leaves a frame whose XOR still
+        # holds: no 8-bit XOR can see that, so such draws are not the decoder's to catch
+        window = whole[start:start + 19]
+        undetectable = (i in hit and len(window) == 19 and window[0] == 0x7E
+                        and np.bitwise_xor.reduce(np.frombuffer(window, np.uint8)) == 0)
+        assume(not undetectable)
+        start += len(piece)
+    out, _ = decode_all(whole)
+    got = [r.counter for r in out]
+    assert got == sorted(set(got))
+    assert {77 + i for i in range(n) if i not in hit} <= set(got)
+    # what comes out is genuine (a damaged frame can still come out whole, e.g. a dropped sync
+    # byte after a checksum byte that happens to be 0x7E)
+    original = {r.counter: r for r in decode_all(stream)[0]}
+    assert all(r == original[r.counter] for r in out)
