@@ -77,9 +77,50 @@ def _run_mcra(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_run(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "run", help="a replayed run against truth (paper Figs. 6-10)",
+        description="Write run_path.png, run_velocity.png, run_down.png, run_heading.png and "
+                    "run_errors.png into FIGS from OUT/poses.csv and DIR/truth.csv.")
+    p.add_argument("run_out", type=Path, metavar="OUT", help="output directory of a replay")
+    p.add_argument("dataset", type=Path, metavar="DIR", help="dataset directory (truth.csv)")
+    p.add_argument("--out", type=Path, required=True, metavar="FIGS",
+                   help="directory for the PNG files (created if missing)")
+    p.add_argument("--free", type=Path, default=None, metavar="OUT_FREE",
+                   help="output directory of a `replay --free` run to draw as well")
+    p.set_defaults(plot=_run_run)
+
+
+def _run_run(args: argparse.Namespace) -> int:
+    from daemon.dataset_files import DatasetError, read_csv
+    from daemon.figures_run import make_figures
+    from fusion.dataset import POSES_COLUMNS, TRUTH_COLUMNS
+
+    try:
+        poses = read_csv(args.run_out / "poses.csv", POSES_COLUMNS)
+        truth = read_csv(args.dataset / "truth.csv", TRUTH_COLUMNS)
+        free = (read_csv(args.free / "poses.csv", POSES_COLUMNS)
+                if args.free is not None else None)
+    except DatasetError as exc:
+        print(f"aided-ins plot run: {exc}", file=sys.stderr)
+        return EX_DATAERR
+    try:
+        paths = make_figures(poses, truth, args.out, free)
+    except ValueError as exc:
+        print(f"aided-ins plot run: {exc}", file=sys.stderr)
+        return EX_DATAERR
+    except OSError as exc:
+        print(f"aided-ins plot run: cannot write {args.out}: {exc}", file=sys.stderr)
+        return EX_CANTCREAT
+    for path in paths:
+        print(path)
+    return 0
+
+
 # One entry per kind of figure (add ``_add_run`` etc. here).
 _KINDS: tuple[Callable[[argparse._SubParsersAction[argparse.ArgumentParser]], None], ...] = (
     _add_mcra,
+    _add_run,
 )
 
 

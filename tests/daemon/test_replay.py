@@ -61,3 +61,16 @@ def test_bad_dataset_exits_65(tmp_path: Path) -> None:
     (tmp_path / "empty").mkdir()
     assert main(["replay", str(tmp_path / "empty"), "--out", str(tmp_path / "o"),
                  "--quiet"]) == 65
+
+
+def test_plot_run_writes_the_paper_figures(dataset_dir: Path, tmp_path: Path) -> None:
+    assert main(["replay", str(dataset_dir), "--out", str(tmp_path / "run"), "--quiet"]) == 0
+    assert main(["plot", "run", str(tmp_path / "run"), str(dataset_dir),
+                 "--out", str(tmp_path / "figs")]) == 0
+    names = sorted(p.name for p in (tmp_path / "figs").glob("*.png"))
+    assert names == ["run_down.png", "run_errors.png", "run_heading.png", "run_path.png",
+                     "run_velocity.png"]
+    for name in names:
+        assert (tmp_path / "figs" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(["plot", "run", str(tmp_path / "missing"), str(dataset_dir),
+                 "--out", str(tmp_path / "f2")]) == 65
