@@ -27,7 +27,7 @@ log = logging.getLogger(__name__)
 Sample = ImuSample | YawGyroSample | WheelSample
 
 # An aiding sensor silent (or invalid) this long in device time makes the solution degraded.
-AIDING_TIMEOUT_S = 0.25
+AIDING_TIMEOUT_S = 0.5
 
 
 class PipelineLike(Protocol):

@@ -36,9 +36,9 @@ def test_states_align_navigate_degrade_recover() -> None:
     trace = _run(core, 4.0)
     assert trace[10][1] is NavState.ALIGNING
     assert trace[-1][1] is NavState.NAVIGATING
-    trace = _run(core, 1.0, wheels="silent", t0=104.0)
+    trace = _run(core, 1.5, wheels="silent", t0=104.0)
     assert trace[-1][1] is NavState.DEGRADED and trace[-1][2] == {"wheels": "silent"}
-    # Not degraded within the first ~0.25 s of silence (the timeout), degraded after it.
+    # Not degraded within the first ~0.5 s of silence (the timeout), degraded after it.
     assert trace[20][1] is NavState.NAVIGATING
     trace = _run(core, 1.0, yaw="invalid", t0=105.0)
     assert trace[-1][1] is NavState.DEGRADED and trace[-1][2] == {"yaw_gyro": "invalid"}
