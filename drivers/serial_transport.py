@@ -222,12 +222,14 @@ class KvhReader:
         self.clock = CounterClock(self.codec.rate_hz, learn_rate=True,
                                   latency_s=self.codec.line_bytes * 10 / baud)
         self._index = 0
+        self._last_counter = -1
         self._last_line = 0.0
         self._last_command = 0.0
 
     def _on_open(self) -> None:
         self.codec.reset()
         self.clock.reset()
+        self._last_counter = -1
         self._send_mode()
 
     def _send_mode(self) -> None:
@@ -257,13 +259,26 @@ class KvhReader:
         host_t = _now()
         if self.raw_sink is not None:
             self.raw_sink(host_t, data)
+        st = self.codec.stats
+        bad_before = st.checksum_failures + st.resyncs
         readings = self.codec.feed(data)
+        # each damaged line was a sample too: count it so later stamps stay on the device grid
+        self._index += st.checksum_failures + st.resyncs - bad_before
         if not readings:
             return []
         self._last_line = mono
         n = len(readings)
-        index = np.arange(self._index + 1, self._index + n + 1, dtype=np.int64)
-        self._index += n
+        if readings[0].counter >= 0:  # dsp-binary words carry a 2-bit sequence counter
+            counters = np.array([r.counter for r in readings], dtype=np.int64)
+            steps = np.diff(counters, prepend=self._last_counter) % 4
+            steps[steps == 0] = 4
+            if self._last_counter < 0:
+                steps[0] = 1
+            index = self._index + np.cumsum(steps)
+            self._last_counter = int(counters[-1])
+        else:
+            index = np.arange(self._index + 1, self._index + n + 1, dtype=np.int64)
+        self._index = int(index[-1])
         t = self.clock.stamp(index, host_t).tolist()
         period = 1.0 / self.clock.rate_hz
         f = self._factor

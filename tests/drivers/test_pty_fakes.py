@@ -331,3 +331,20 @@ def test_kvh_binary_preset_over_a_pty(runner_factory: Factory, tmp_path: Path) -
         reader.close()
     assert len(out) > 300
     assert np.allclose([s.rate_rad_s for s in out[-100:]], -0.1, rtol=0.05)
+
+
+def test_kvh_stamps_stay_on_the_line_grid_when_lines_are_damaged(
+        streams: Streams, runner_factory: Factory, tmp_path: Path) -> None:
+    faults = Faults(corrupt_rate=0.005)  # about one line in ten damaged
+    runner_factory(FakeKvh(streams.yaw), "kvh", faults=faults, seed=5)
+    reader = KvhReader(str(tmp_path / "kvh"))
+    try:
+        out = collect(reader.read, 1.0)
+    finally:
+        reader.close()
+    h = reader.health()
+    assert h.checksum_failures + h.resyncs > 3
+    dt = np.diff([s.t for s in out[10:]])
+    steps = np.rint(dt / 0.01)
+    assert steps.max() >= 2  # lines were lost ...
+    assert np.percentile(np.abs(dt - steps * 0.01), 90) < 1e-3  # ... and the grid held
