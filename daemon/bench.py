@@ -262,6 +262,17 @@ class Bench:
 
         return status_from_reply(self._session.get(f"{self.opts.prefix}/status", timeout=2.0))
 
+    def poll_status(self, cond: Any, timeout_s: float, period_s: float = 0.05
+                    ) -> tuple[float, dict[str, Any]] | None:
+        """Query the status until ``cond(status)``; (host time, status) or None on time-out."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            status = self.query_status()
+            if status is not None and cond(status):
+                return time.monotonic(), status
+            time.sleep(period_s)
+        return None
+
     def latest_status(self) -> dict[str, Any] | None:
         with self._lock:
             last = self.statuses[-1] if self.statuses else None

@@ -381,8 +381,13 @@ class Service:
         return words
 
     def status_bytes(self) -> bytes:
-        with self._lock:
-            return self._status_json
+        """A fresh status for a query (the 1 Hz publication is the same, once a second)."""
+        try:
+            return self._make_status()
+        except Exception:
+            log.exception("status query failed; answering the last published status")
+            with self._lock:
+                return self._status_json
 
     def _make_status(self) -> bytes:
         now = time.monotonic()
@@ -401,6 +406,7 @@ class Service:
             "state": str(self.state),
             "words": self.status_words(),
             "degraded": self.core.problems if self.state is NavState.DEGRADED else {},
+            "problems": dict(self.core.problems),
             "sensors": sensors,
             "fusion": {
                 "imu": c.imu, "yaw_gyro": c.yaw_gyro, "wheels": c.wheels,

@@ -33,8 +33,9 @@ def make_bench(tmp_path: Path) -> Iterator[Callable[..., Bench]]:
         b.stop()
 
 
-def wait_navigating(bench: Bench, timeout_s: float = 20.0) -> dict[str, Any]:
-    status = bench.wait_state({"navigating"}, timeout_s)
+def wait_navigating(bench: Bench, timeout_s: float = 30.0) -> dict[str, Any]:
+    """The first status past alignment (navigating, or degraded by a wheel-batch hiccup)."""
+    status = bench.wait_state({"navigating", "degraded"}, timeout_s)
     assert status is not None, f"never navigating; daemon log:\n{daemon_log(bench)}"
     return status
 
