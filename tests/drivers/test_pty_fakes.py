@@ -230,7 +230,7 @@ def test_wheel_reader_over_slcan(streams: Streams, runner_factory: Factory,
         got: list[object] = []
         while not got and time.monotonic() - back < 3.0:
             got = [s for s in reader.read(0.05) if s.valid]
-        assert got and time.monotonic() - back < 1.5
+        assert got and time.monotonic() - back < 1.0
         assert reader.health().reconnects >= 1
     finally:
         reader.close()
