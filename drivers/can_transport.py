@@ -4,7 +4,7 @@ Any python-can ``interface``/``channel`` from configuration: ``socketcan``/``can
 truck; on a bench ``slcan`` over a pseudo-terminal (the fake Lawicel adapter of
 ``drivers.fake_wheels``; opened with ``sleep_after_open=0``), ``virtual`` in-process or
 ``udp_multicast``. When the bus fails (adapter gone, bus-off) the reader shuts it down and
-reopens it with back-off (50 ms doubling to 0.5 s). Error frames and bus-off are counted.
+reopens it with back-off (50 ms doubling to 0.25 s). Error frames and bus-off are counted.
 
 ``WheelReader.read(timeout)`` waits at most ``timeout`` s for the first frame, then drains what
 is already queued (at most ``max_batch`` frames, so buffering stays bounded) and returns
@@ -43,7 +43,7 @@ class WheelReader:
                  bitrate: int | None = 500000, dbc: str | Path | None = None,
                  signals: WheelSignals | None = None, ticks_per_rev: int = 2048, *,
                  bus_kwargs: dict[str, Any] | None = None, max_batch: int = 256,
-                 backoff_initial_s: float = 0.05, backoff_max_s: float = 0.5,
+                 backoff_initial_s: float = 0.05, backoff_max_s: float = 0.25,
                  raw_sink: Any = None) -> None:
         self.interface = interface
         self.channel = channel

@@ -2,7 +2,7 @@
 
 ``SerialLink`` owns the port: exclusive open, short read time-outs, and when the port vanishes
 (USB adapter unplugged, udev link or fake pseudo-terminal gone) it closes, then reopens the
-*path* with back-off (50 ms doubling to 0.5 s), so a device that comes back is read again
+*path* with back-off (50 ms doubling to 0.25 s), so a device that comes back is read again
 within a second. Readers never raise for I/O trouble; they count it in their health.
 
 ``DmarsReader.read(timeout)`` / ``KvhReader.read(timeout)`` block for at most ``timeout``
@@ -48,7 +48,7 @@ class SerialLink:
     """A serial port by path that reopens itself with back-off. Not thread-safe: one reader."""
 
     def __init__(self, port: str, baudrate: int, *, exclusive: bool = True,
-                 backoff_initial_s: float = 0.05, backoff_max_s: float = 0.5,
+                 backoff_initial_s: float = 0.05, backoff_max_s: float = 0.25,
                  on_open: Callable[[], None] | None = None, health: Health | None = None) -> None:
         self.port = port
         self.baudrate = baudrate
