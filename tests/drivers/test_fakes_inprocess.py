@@ -97,3 +97,12 @@ def test_sample_schedule_and_resample() -> None:
     assert rel.tolist() == pytest.approx([0, 0.01, 0.02]) and pass_s == pytest.approx(0.03)
     r = resample(np.column_stack([[0.0, 1.0], [0.0, 10.0]]), 10.0)
     assert r.shape == (11, 2) and r[5, 1] == pytest.approx(5.0)
+
+
+def test_fake_command_usage_errors(tmp_path: object) -> None:
+    from daemon.cli import main
+
+    link = str(tmp_path) + "/x"
+    assert main(["fake", "dmars", "--link", link, "--mounting", "1,2"]) == 64
+    assert main(["fake", "dmars", "--link", link, "--speed", "0"]) == 64
+    assert main(["fake", "kvh", "--synthetic", "--link", link, "--preset", "nope"]) == 64
