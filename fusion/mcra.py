@@ -37,6 +37,9 @@ Latency and indexing
 Streaming equals batch
     All numerical work is done per completed hop block, whatever the sizes of the pushes, so any
     chunking gives bit-identical output; ``batch(x)`` is ``push(x)`` followed by ``flush()``.
+    The frames completed by one push are transformed together (element-wise operations and
+    numpy's row-by-row FFTs give the same bits for one frame or many); only the recursion over
+    frames (eqs. 2-11) runs frame by frame. The property test checks the bit identity.
 
 Calibration of δ (``delta``)
     δ is a Neyman-Pearson threshold: it fixes the false-presence rate, the fraction of bin-frames
@@ -83,6 +86,7 @@ FloatArray = NDArray[np.float64]
 WHITE_NOISE_FALSE_PRESENCE = 0.0104
 
 _TINY = float(np.finfo(np.float64).tiny)
+_MAX_FRAMES = 1024  # frames processed together (bounds the memory of a long batch)
 
 
 @dataclass(slots=True, frozen=True)
@@ -199,15 +203,13 @@ class Mcra:
         self._xprev: FloatArray = np.zeros((m, c))   # the previous block, next to be output
         self._rprev: FloatArray = np.zeros((c, m))   # residual of the previous block (C, M)
         self._ctail: FloatArray = np.zeros((c, m))   # second half of the last removed frame
-        self._wbuf: FloatArray = np.zeros((c, n))    # windowed frame
         self._S: FloatArray = np.zeros((c, kb))
         self._Smin: FloatArray = np.zeros((c, kb))
         self._Stmp: FloatArray = np.zeros((c, kb))
         self._Sf: FloatArray = np.zeros((c, kb))
         self._lam: FloatArray = np.zeros((c, kb))
         self._p: FloatArray = np.zeros((c, kb))
-        self._Pp: FloatArray = np.zeros((c, kb + 2))  # |Y|² with one mirrored bin each side
-        self._P: FloatArray = self._Pp[:, 1:-1]
+        self._P: FloatArray = np.zeros((c, kb))       # |Y|² of the last frame
         self._tmp: FloatArray = np.zeros((c, kb))
         self._I: NDArray[np.bool_] = np.zeros((c, kb), dtype=bool)
         self._R: FloatArray = np.zeros((c, kb))       # removed fraction 1 - G of each bin
@@ -406,40 +408,59 @@ class Mcra:
     def _run(self, rows: FloatArray, real: int) -> FloatArray:
         """Process k complete blocks ``rows`` (k·M, C); the first ``real`` rows are samples.
 
-        Returns the samples that became final: the block before each processed one.
+        Returns the samples that became final: the block before each processed one. Long runs
+        go in pieces of at most ``_MAX_FRAMES`` frames to bound the memory.
         """
         m = self.params.hop
         k = rows.shape[0] // m
+        if k > _MAX_FRAMES:
+            step = _MAX_FRAMES * m
+            return np.concatenate([self._run(rows[i:i + step], max(0, min(step, real - i)))
+                                   for i in range(0, rows.shape[0], step)])
+        c, n = self.channels, self.params.frame_len
         resid = np.concatenate((self._rprev, self._residual(rows, real)), axis=1)
-        corr = np.empty((self.channels, k * m))
-        win, wbuf, n = self._win, self._wbuf, self.params.frame_len
-        skip = 1 if self._frames == 0 else 0  # the first frame only completes the padding
-        for j in range(k):
-            np.multiply(resid[:, j * m:j * m + n], win, out=wbuf)
-            removed = self._frame(np.fft.rfft(wbuf, axis=1))
-            np.add(self._ctail, removed[:, :m], out=corr[:, j * m:(j + 1) * m])
-            self._ctail = removed[:, m:]
-            self._frames += 1
         self._rprev = resid[:, -m:].copy()
+        # All frames of this push at once: (k, C, N) windowed, their spectra and powers. numpy
+        # transforms each row on its own, so this equals frame-by-frame work bit for bit.
+        halves = resid.reshape(c, k + 1, m).transpose(1, 0, 2)
+        frames = np.concatenate((halves[:-1], halves[1:]), axis=2)
+        frames *= self._win
+        Y = np.fft.rfft(frames, axis=2)
+        kb = self.bins
+        Pp = np.empty((k, c, kb + 2))
+        P = Pp[:, :, 1:-1]
+        np.multiply(Y.real, Y.real, out=P)
+        P += np.square(Y.imag)
+        # Cohen's frequency smoothing, weights 1/4 1/2 1/4 (|Y|² mirrored at DC and Nyquist),
+        # here without the factor 1/4, which is folded into eq. 2.
+        Pp[:, :, 0] = Pp[:, :, 2]
+        Pp[:, :, -1] = Pp[:, :, -3]
+        Sf = Pp[:, :, :-2] + Pp[:, :, 2:]
+        Sf += P
+        Sf += P
+        R = np.empty((k, c, kb))
+        for j in range(k):
+            self._frame(P[j], Sf[j], R[j])
+            self._frames += 1
+        removed = np.fft.irfft(R * Y, n=n, axis=2)
+        removed *= self._win
+        # Overlap-add: block j is the first half of frame j plus the second half of frame j-1.
+        corr = removed[:, :, :m]
+        corr[0] += self._ctail
+        if k > 1:
+            corr[1:] += removed[:-1, :, m:]
+        self._ctail = removed[-1, :, m:].copy()
+        skip = 1 if self._frames == k else 0  # the stream's first frame only completes padding
         # Output block j is x of the block before block j: the kept one, then rows[:-M].
         xs = np.concatenate((self._xprev, rows[:(k - 1) * m])) if k > 1 else self._xprev
-        out = np.subtract(xs[skip * m:], corr.T[skip * m:])
+        out = np.subtract(xs[skip * m:], corr[skip:].transpose(0, 2, 1).reshape(-1, c))
         self._xprev = rows[(k - 1) * m:].copy()
         return out
 
-    def _frame(self, Y: NDArray[np.complex128]) -> FloatArray:
-        """MCRA on one frame's spectrum Y (C, bins); returns the windowed removed part (C, N)."""
-        P, Pp, Sf, tmp = self._P, self._Pp, self._Sf, self._tmp
-        np.multiply(Y.real, Y.real, out=P)
-        np.multiply(Y.imag, Y.imag, out=tmp)
-        P += tmp
-        # Cohen's frequency smoothing, weights 1/4 1/2 1/4 (|Y|² mirrored at DC and Nyquist);
-        # the (1 - α_s) of eq. 2 is folded into the weights.
-        Pp[:, 0] = Pp[:, 2]
-        Pp[:, -1] = Pp[:, -3]
-        np.add(Pp[:, :-2], Pp[:, 2:], out=Sf)
-        Sf += P
-        Sf += P
+    def _frame(self, P: FloatArray, Sf: FloatArray, R: FloatArray) -> None:
+        """MCRA recursion for one frame: power P and 4x-smoothed power Sf (C, bins) in, the
+        removed fraction R = 1 - G out."""
+        tmp = self._tmp
         S, Smin, Stmp = self._S, self._Smin, self._Stmp
         first = self._frames == 0
         if first:
@@ -450,9 +471,9 @@ class Mcra:
             Stmp[:] = S
             self._lam[:] = S  # the frequency-smoothed power: less variance than |Y|²
         else:
-            Sf *= 0.25 * (1.0 - self.alpha_s)
             S *= self.alpha_s
-            S += Sf                                     # eq. 2
+            np.multiply(Sf, 0.25 * (1.0 - self.alpha_s), out=tmp)
+            S += tmp                                    # eq. 2
             if self._frames % self.L == 0:              # eqs. 5-6: restart the search window
                 np.minimum(Stmp, S, out=Smin)
                 Stmp[:] = S
@@ -466,7 +487,6 @@ class Mcra:
         p *= self.alpha_p
         np.multiply(self._I, 1.0 - self.alpha_p, out=tmp)
         p += tmp
-        R = self._R  # removed fraction 1 - G
         if self._gain_track is not None:
             np.subtract(1.0, self._gain_track[self._frames].T, out=R)
         elif self._fixed_gain is not None:
@@ -474,7 +494,7 @@ class Mcra:
         elif self._flushed and self._frames >= 2:
             # The frames that flush() pads with zeros hold the gains of the last full frame: a
             # truncated frame smears every tone into bins whose noise estimate is low.
-            pass
+            R[:] = self._R
         else:
             # Magnitude subtraction |Y| - sqrt(λ(l)): R = min(sqrt(λ/|Y|²), 1 - floor). λ(l) is
             # estimated from the frames before this one, so a transient does not remove itself.
@@ -487,6 +507,8 @@ class Mcra:
             np.sqrt(R, out=R)
             np.minimum(R, 1.0 - self.params.floor, out=R)
         R[:, :self._kc] = 0.0
+        self._R[:] = R
+        self._P[:] = P
         if self._gain_log is not None:
             self._gain_log.append(1.0 - R)
         if not first:
@@ -496,12 +518,10 @@ class Mcra:
             w = 1.0 - self.alpha_d
             np.multiply(p, -w, out=tmp)
             tmp += w
-            np.subtract(P, lam, out=Sf)
-            Sf *= tmp
-            lam += Sf
-        removed = np.fft.irfft(R * Y, n=self.params.frame_len, axis=1)
-        removed *= self._win
-        return removed
+            d = self._Sf
+            np.subtract(P, lam, out=d)
+            d *= tmp
+            lam += d
 
 
 def white_noise_false_presence(params: McraParams | None = None, rate_hz: float = 200.0,
