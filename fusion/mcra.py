@@ -60,7 +60,9 @@ Gain and noise update order
 
 Start-up and adaptation (inherent to MCRA; see tests/benchmarks/eval_mcra.py)
     The first frame initialises S, S_min and λ (it is half padding: its power is doubled). A
-    stationary noise present from the start is removed at once. A noise that rises later (the
+    stationary noise present from the start is removed at once; bins where that single frame
+    happened to be low are flagged present (λ frozen) until the first minimum window has passed
+    (at most 2L frames). A noise that rises later (the
     truck drives off and road vibration grows, an engine tone moves with the rpm) looks like a
     signal: it is kept until the minimum search catches up, which takes between L and 2L frames
     (26-52 s at the paper's settings), and λ then converges with α_d (20 frames). Moving tones
@@ -156,7 +158,11 @@ class Mcra:
     """Streaming MCRA over ``channels`` columns sampled at ``rate_hz``.
 
     ``push(x)`` takes an (n, channels) array (n may be 0, 1 or thousands) and returns the
-    (m, channels) samples that became final, in input order (m is a multiple of the hop M).
+    (m, channels) samples that became final, in input order (m is a multiple of the hop M);
+    ``push_sample(values)`` is the cheap path for one sample. Pushes that complete no hop only
+    copy into a preallocated block and return an empty (read-only) array. The first row of a
+    push's result is input sample ``emitted`` (as read before the push); a sample is returned
+    at the latest by the push of the sample ``latency_samples`` = N - 1 after it.
     ``gains`` is a diagnostic: None estimates the gains (normal use); a number holds the gain of
     every bin above the cut-off at that value (1.0 reproduces the input exactly); an array of
     shape (frames, bins, channels) replays gains recorded from ``gain`` of an earlier run, which
