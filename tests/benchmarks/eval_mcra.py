@@ -19,7 +19,8 @@ noisy run and replayed on each part; the script checks that the parts add up). C
 MCRA N=64 runs with the time constants of the paper (α' = α^(M'/M), L' = L·M/M', the default)
 and, for comparison, with the paper's per-frame α and L unchanged ("not rescaled").
 
-Means over seeds; the scenario ``stationary`` is 300 s, ``ntu-loop`` the 5-minute loop.
+Means over seeds; the scenario ``stationary`` is 300 s, ``ntu-loop`` the 5-minute loop,
+``straight`` 30 s still, then about two minutes at a constant 15 m/s, then a stop.
 """
 
 from __future__ import annotations
@@ -133,6 +134,8 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--sweep", action="store_true",
                         help="also print MCRA variants (cut-off, floor, δ)")
+    parser.add_argument("--segments", action="store_true",
+                        help="also print MCRA's noise reduction over time on 'straight'")
     args = parser.parse_args()
 
     paper = McraParams()
@@ -151,7 +154,7 @@ def main() -> None:
         savgol(41, 2),
         no_filter(),
     ]
-    for scenario in ("stationary", "ntu-loop"):
+    for scenario in ("stationary", "ntu-loop", "straight"):
         runs = [simulate(scenario, seed, duration_s=300.0 if scenario == "stationary" else None)
                 for seed in args.seeds]
         table(scenario, filters, runs)
@@ -162,6 +165,24 @@ def main() -> None:
                                         (0.5, 0.3, 2.9), (0.5, 0.03, 2.9), (0.5, 0.1, 5.0),
                                         (0.5, 0.1, 2.0))]
             table(f"{scenario}: MCRA variants", variants, runs)
+    if args.segments:
+        segments(filters[0], simulate("straight", args.seeds[0]))
+
+
+def segments(filt: Filter, sim: SimRun, span_s: float = 10.0) -> None:
+    """Noise reduction per ``span_s`` window with the speed: how fast MCRA adapts."""
+    noisy, ref, noise, _ = split(sim)
+    _, (_, f_noise) = filt.run(noisy, [ref, noise])
+    t = sim.dataset.imu[:, 0]
+    truth = sim.dataset.truth
+    speed = np.hypot(truth[:, 4], truth[:, 5]) if truth is not None else np.zeros_like(t)
+    print(f"\n{filt.name} on 'straight' seed {sim.dataset.meta.seed}: NR per {span_s:g} s")
+    print(f"{'t (s)':>8}{'speed m/s':>11}{'noise RMS':>11}{'NR dB':>8}")
+    for start in np.arange(0.0, t[-1], span_s):
+        m = (t >= start) & (t < start + span_s)
+        nr = 10 * np.log10(np.sum(noise[m] ** 2) / np.sum(f_noise[m] ** 2))
+        print(f"{start:8.0f}{np.mean(speed[m]):11.1f}{np.sqrt(np.mean(noise[m] ** 2)):11.4f}"
+              f"{nr:8.1f}")
 
 
 if __name__ == "__main__":
