@@ -226,6 +226,14 @@ class ErrorStateEkf:
         self.P = 0.5 * (P + P.T)
         return dx, nis
 
+    def horizon(self, dt: float) -> FloatArray:
+        """The covariance ``dt`` ahead with the last transition model (not stored)."""
+        a = self.F * dt
+        phi = self.I + a + 0.5 * (a @ a)
+        P = phi @ self.P @ phi.T
+        P[np.diag_indices_from(P)] += self.Q * dt
+        return P
+
     def inflate(self, dt: float) -> None:
         """Coast through a gap: grow the covariance as if ``dt`` passed with no dynamics."""
         self.P[np.diag_indices_from(self.P)] += self.Q * dt

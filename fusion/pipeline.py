@@ -175,6 +175,7 @@ class Pipeline:
         self.alignment: AlignmentResult | None = None
         self._denoiser = denoiser if denoiser is not None else make_denoiser(config)
         self._delay = int(self._denoiser.latency_samples)
+        self._horizon_s = self._delay / config.imu_rate_hz + config.reorder_window_s
         self._aligner = Aligner()
         self._kvh_sum = 0.0
         self._kvh_n = 0
@@ -618,6 +619,8 @@ class Pipeline:
         ak = self._acc_k
         ak[0] += rate - self._bk
         ak[1] += 1.0
+        if self._acc_n == 0 and ak[1] >= 2 * self.config.update_every:
+            self._update(t)  # no wheel samples (stopped or failed): heading alone
 
     def _wheel_sample(self, t: float, left: float, right: float) -> None:
         nav = self.nav
@@ -669,11 +672,11 @@ class Pipeline:
         self._propagate()
         n = self._acc_n
         acc = self._acc
-        inv = 1.0 / n
+        inv = 1.0 / n if n else 0.0
         c = quat_to_dcm(nav.qw, nav.qx, nav.qy, nav.qz)
         cm = np.array(c).reshape(3, 3)
         states = ekf.n
-        stationary = (self._extended and acc[9] < cfg.zupt_speed_mps
+        stationary = (self._extended and n > 0 and acc[9] < cfg.zupt_speed_mps
                       and acc[10] < cfg.zupt_rate_rad_s)
         rows: list[np.ndarray] = []
         zs: list[float] = []
@@ -697,8 +700,9 @@ class Pipeline:
             rb = np.diag([fp.wheel_speed_std ** 2, fp.lateral_std ** 2,
                           fp.vertical_std ** 2]) * inv
             rblock = cm @ rb @ cm.T
-        rows.append(hv)
-        zs.extend(zv)
+        if n:
+            rows.append(hv)
+            zs.extend(zv)
         # Heading: INS yaw minus the KVH-integrated yaw (eq. 27-28).
         use_yaw = self._yaw_seen and t - self._yaw_k_t <= cfg.yaw_stale_s
         if use_yaw:
@@ -736,22 +740,33 @@ class Pipeline:
                 rows.append(hk)
                 zs.append(ak[0] / ak[1] - eb[2])
                 rs.append(4.0 * fp.kvh_arw ** 2 * 100.0 / ak[1])
+        self._reset_window()
+        if not rows:
+            return
         H = np.vstack(rows)
         m = H.shape[0]
         R = np.zeros((m, m))
-        R[:3, :3] = rblock
+        first = 3 if n else 0
+        if n:
+            R[:3, :3] = rblock
         for i, rv in enumerate(rs):
-            R[3 + i, 3 + i] = rv
+            R[first + i, first + i] = rv
         z = np.array(zs)
         dx, _ = ekf.update(z, H, R, fp.gate_chi2)
-        self._reset_window()
         self.counters.updates += 1
+        velocity_fused = dx is not None and n > 0
         if dx is None:
             self.counters.updates_gated += 1
-            return
-        self._last_aid_t = t
-        if self.state == NavState.DEGRADED:
-            self.state = NavState.NAVIGATING
+            if not (n and use_yaw):
+                return
+            # A slipping wheel must not take the heading update down with it.
+            dx, _ = ekf.update(z[3:4], H[3:4], R[3:4, 3:4], fp.gate_chi2)
+            if dx is None:
+                return
+        if velocity_fused:  # heading alone leaves the velocity unaided: still degraded
+            self._last_aid_t = t
+            if self.state == NavState.DEGRADED:
+                self.state = NavState.NAVIGATING
         self._feedback(dx)
 
     def _feedback(self, dx: FloatArray) -> None:
@@ -778,7 +793,9 @@ class Pipeline:
     def _update_std(self) -> None:
         nav, ekf = self.nav, self.ekf
         assert nav is not None and ekf is not None
-        P = ekf.P
+        # The published pose is the filter's carried forward over the horizon: so is its
+        # covariance (the bias uncertainty in particular grows into velocity and position).
+        P = ekf.horizon(self._horizon_s)
         d = np.sqrt(np.maximum(np.diag(P)[:9], 0.0)).tolist()
         _, pitch, yaw = nav.euler()
         cy, sy = math.cos(yaw), math.sin(yaw)
