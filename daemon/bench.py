@@ -88,6 +88,9 @@ class BenchOptions:
     prefix: str = "truck/nav"
     workdir: Path | None = None
     fake_faults: dict[str, dict[str, float]] = field(default_factory=dict)
+    loop: bool = False  # loop the fakes' streams (runs longer than the scenario)
+    fake_tick_s: float = 0.002
+    daemon_debug: bool = False  # -vv: debug log (thread ids, every state change)
     extra_env: dict[str, str] = field(default_factory=dict)
 
 
@@ -203,7 +206,8 @@ class Bench:
                "AIDED_INS_BENCH_EPOCH": repr(self.epoch), **self.opts.extra_env}
         logf = self.daemon_log.open("ab")
         self.daemon = subprocess.Popen(
-            [*self._python(), "-m", "daemon", "run", "--config", str(self.config_path)],
+            [*self._python(), "-m", "daemon", *(["-vv"] if self.opts.daemon_debug else []),
+             "run", "--config", str(self.config_path)],
             stdout=logf, stderr=subprocess.STDOUT, env=env, cwd=str(self.dir))
         logf.close()
 
@@ -211,7 +215,10 @@ class Bench:
         faults = self.opts.fake_faults.get(name, {})
         cmd = [*self._python(), "-m", "daemon.bench_fake", name, "--data", str(self.data_path),
                "--link", self.links[name], "--speed", repr(self.opts.speed),
-               "--start-at", repr(self.epoch), "--seed", str(self.opts.seed)]
+               "--start-at", repr(self.epoch), "--seed", str(self.opts.seed),
+               "--tick", repr(self.opts.fake_tick_s)]
+        if self.opts.loop:
+            cmd.append("--loop")
         for key, value in faults.items():
             cmd += [f"--{key.replace('_', '-')}", repr(value)]
         logf = (self.dir / f"fake-{name}.log").open("ab")

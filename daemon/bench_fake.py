@@ -34,6 +34,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--garbage-per-s", type=float, default=0.0)
     p.add_argument("--invalid-rate", type=float, default=0.0)
+    p.add_argument("--loop", action="store_true", help="loop the stream (long runs)")
+    p.add_argument("--tick", type=float, default=0.002, help="pacing tick, s")
     return p
 
 
@@ -73,7 +75,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     link = PtyLink(args.link)
     link.open()
     runner = PacedRunner(source, link, speed=args.speed, faults=faults, seed=args.seed,
-                         loop=False, tick_s=0.002)
+                         loop=args.loop, tick_s=args.tick)
     stop = threading.Event()
 
     def on_signal(_signum: int, _frame: FrameType | None) -> None:

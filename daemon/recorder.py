@@ -150,6 +150,7 @@ class Recorder:
 
     # ---- writer thread ---------------------------------------------------------------------
     def _run(self) -> None:
+        log.debug("recorder: thread %d", threading.get_native_id())
         writer: _File | None = None
         last_flush = time.monotonic()
         try:

@@ -29,6 +29,7 @@ import math
 import os
 import queue
 import signal
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -165,6 +166,11 @@ class Service:
     def start(self) -> None:
         from daemon.zenoh_io import NavZenoh, open_session
 
+        interval = os.environ.get("AIDED_INS_SWITCH_INTERVAL_S")
+        if interval:
+            # How long a busy thread may hold the GIL before a waiting one gets it.
+            sys.setswitchinterval(float(interval))
+
         z = self.cfg.zenoh
         self._session = open_session(z.mode, z.listen, z.connect, z.multicast_scouting)
         self.zenoh = NavZenoh(self._session, z.prefix, self.status_bytes, self._set_pose.put,
@@ -234,6 +240,7 @@ class Service:
 
     # ---- threads ---------------------------------------------------------------------------
     def _read_loop(self, name: str, reader: Reader) -> None:
+        log.debug("reader %s: thread %d", name, threading.get_native_id())
         timeout = self.opts.read_timeout_s
         while not self.stop_event.is_set():
             try:
@@ -251,6 +258,7 @@ class Service:
                     self.dropped_batches += 1
 
     def _fusion_loop(self) -> None:
+        log.debug("fusion: thread %d", threading.get_native_id())
         last_clock = -math.inf
         while not self.stop_event.is_set():
             now = time.monotonic()
@@ -351,6 +359,7 @@ class Service:
             self.notifier.watchdog()
 
     def _status_loop(self) -> None:
+        log.debug("status: thread %d", threading.get_native_id())
         while not self.stop_event.wait(self.opts.status_period_s):
             try:
                 payload = self._make_status()
