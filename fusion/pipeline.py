@@ -93,8 +93,8 @@ class PipelineConfig:
     reorder_window_s: float = 0.05
     # Covariance propagated every ``cov_every`` IMU samples; aiding fused every
     # ``update_every`` wheel samples (averaged), see DESIGN 4.4 and the module docstring.
-    cov_every: int = 10
-    update_every: int = 5
+    cov_every: int = 20
+    update_every: int = 10
     # An IMU interval longer than this is a gap (counted, coasted through).
     max_gap_s: float = 0.05
     # The predictor is re-based on the filter every this many filter steps, and after every
@@ -312,9 +312,9 @@ class Pipeline:
              ) -> tuple[float, ...] | None:
         c = self.counters
         c.imu += 1
-        if not (math.isfinite(t) and math.isfinite(ax) and math.isfinite(ay)
-                and math.isfinite(az) and math.isfinite(gx) and math.isfinite(gy)
-                and math.isfinite(gz)):
+        # One check for all: a NaN or infinity anywhere makes the sum non-finite (so does an
+        # absurd 1e308, which is no sample either).
+        if not math.isfinite(t + ax + ay + az + gx + gy + gz):
             c.imu_nonfinite += 1
             return None
         if t <= self._last_t:
@@ -522,7 +522,7 @@ class Pipeline:
         s = self._std
         row = (t, pn + dn, pe + de, pd + dd, ovn, ove, ovd, roll, pitch, yaw,
                s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], qw, qx, qy, qz, lat, lon, h)
-        if not all(map(math.isfinite, row)):
+        if not math.isfinite(sum(row)):
             self.counters.nonfinite_estimates += 1
             self.state = NavState.LOST
             return None
@@ -570,7 +570,8 @@ class Pipeline:
             ekf.inflate(dt)
         elif self._cov_n >= self.config.cov_every:
             self._propagate()
-        if not self.config.free:
+        wq, yq = self._wheel_q, self._yaw_q
+        if not self.config.free and ((wq and wq[0][0] <= t) or (yq and yq[0][0] <= t)):
             self._consume_aiding(t)
         self._since_rebase += 1
         if self._dirty or self._since_rebase >= self.config.rebase_every:
@@ -820,44 +821,54 @@ class Pipeline:
 def replay(dataset: Dataset, config: PipelineConfig, progress: object = None
            ) -> tuple[FloatArray, Pipeline]:
     """Batch path over a dataset: (n, 19) published poses (POSES_COLUMNS, degrees) and the
-    pipeline (for counters). Same calls in the same order as a streaming run fed in time
-    order, so the output is bit-identical to it."""
+    pipeline (for counters). The same calls in the same order as a streaming run fed in time
+    order (aiding samples before an IMU sample of the same time), so the output is
+    bit-identical to it."""
     pipe = Pipeline(config)
     imu, yg, wh = dataset.imu, dataset.yaw_gyro, dataset.wheels
-    times = np.concatenate([yg[:, 0], wh[:, 0], imu[:, 0]])
-    kinds = np.concatenate([np.zeros(len(yg), np.int8), np.ones(len(wh), np.int8),
-                            np.full(len(imu), 2, np.int8)])
-    index = np.concatenate([np.arange(len(yg)), np.arange(len(wh)), np.arange(len(imu))])
-    order = np.argsort(times, kind="stable")
-    imu_l, yg_l, wh_l = imu.tolist(), yg.tolist(), wh.tolist()
-    out = np.empty((len(imu), POSE_WIDTH))
-    rows: list[tuple[float, ...]] = []
+    # Aiding events merged by time (KVH before wheels at equal times), then, for each IMU
+    # sample, the aiding events up to its time.
+    a_times = np.concatenate([yg[:, 0], wh[:, 0]])
+    a_kind = np.concatenate([np.zeros(len(yg), np.int8), np.ones(len(wh), np.int8)])
+    a_order = np.argsort(a_times, kind="stable")
+    rows_y, rows_w = yg.tolist(), wh.tolist()
+    aiding = [rows_w[i - len(yg)] if k else rows_y[i]
+              for i, k in zip(a_order.tolist(), a_kind[a_order].tolist(), strict=True)]
+    kinds = a_kind[a_order].tolist()
+    upto = np.searchsorted(a_times[a_order], imu[:, 0], side="right").tolist()
     on_imu, on_yaw, on_wheel = pipe._imu, pipe._yaw, pipe._wheel
-    step = max(len(order) // 50, 1)
+    out: list[tuple[float, ...]] = []
+    append = out.append
     update = getattr(progress, "update", None)
-    for count, (kind, i) in enumerate(zip(kinds[order].tolist(), index[order].tolist(),
-                                          strict=True)):
-        if kind == 2:
-            r = imu_l[i]
-            row = on_imu(r[0], r[1], r[2], r[3], r[4], r[5], r[6])
-            if row is not None:
-                rows.append(row)
-        elif kind == 1:
-            r = wh_l[i]
-            on_wheel(r[0], r[1], r[2], True)
+    step = max(len(upto) // 50, 1)
+    a = 0
+    for i, r in enumerate(imu.tolist()):
+        end = upto[i]
+        while a < end:
+            e = aiding[a]
+            if kinds[a]:
+                on_wheel(e[0], e[1], e[2], True)
+            else:
+                on_yaw(e[0], e[1], True)
+            a += 1
+        row = on_imu(r[0], r[1], r[2], r[3], r[4], r[5], r[6])
+        if row is not None:
+            append(row)
+        if update is not None and i % step == 0:
+            update(float(i + a))
+    while a < len(aiding):
+        e = aiding[a]
+        if kinds[a]:
+            on_wheel(e[0], e[1], e[2], True)
         else:
-            r = yg_l[i]
-            on_yaw(r[0], r[1], True)
-        if update is not None and count % step == 0:
-            update(float(count))
-    if rows:
-        arr = np.array(rows)
-        out = arr[:, :POSE_WIDTH].copy()
-        out[:, 7:10] /= _DEG
-        out[:, 16:19] /= _DEG
-    else:
-        out = np.empty((0, POSE_WIDTH))
-    return out, pipe
+            on_yaw(e[0], e[1], True)
+        a += 1
+    if not out:
+        return np.empty((0, POSE_WIDTH)), pipe
+    poses = np.array(out)[:, :POSE_WIDTH]
+    poses[:, 7:10] /= _DEG
+    poses[:, 16:19] /= _DEG
+    return poses, pipe
 
 
 def estimate_row(e: Estimate) -> list[float]:
