@@ -185,3 +185,22 @@ def test_bad_input_is_counted_never_crashes_never_nan(short: Dataset) -> None:
     assert ds.truth is not None
     m = compute_metrics(np.array(rows), ds.truth)
     assert m.final_horizontal_m < 5.0
+
+
+def test_heading_keeps_being_aided_when_the_wheels_stop(short: Dataset) -> None:
+    ds = _cut(short, 95.0)
+    assert ds.truth is not None
+
+    def run(kvh_until: float) -> tuple[Pipeline, np.ndarray]:
+        cut = replace(ds, wheels=ds.wheels[ds.wheels[:, 0] <= 75.0],
+                      yaw_gyro=ds.yaw_gyro[ds.yaw_gyro[:, 0] <= kvh_until])
+        poses, pipe = replay(cut, PipelineConfig.from_meta(ds.meta, "extended", mcra=False))
+        return pipe, poses
+
+    with_kvh, poses = run(95.0)
+    without, _ = run(75.0)
+    assert with_kvh.state == NavState.DEGRADED and without.state == NavState.DEGRADED
+    # 20 s of heading-only updates, one per 20 KVH samples (5 Hz).
+    assert with_kvh.counters.updates - without.counters.updates > 80
+    assert compute_metrics(poses, ds.truth).mean_abs_heading_deg < 0.1
+    assert np.isfinite(poses).all()
