@@ -8,10 +8,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import threading
 import time
 from collections import deque
+from typing import Any
 
 NAME = "listen"
 HELP = "print the poses and status a daemon publishes over zenoh, with their rates"
@@ -32,15 +34,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="exit after this many seconds (default: run until interrupted)")
 
 
-def _summary(pose: dict[str, object], rate_hz: float) -> str:
-    ned = pose.get("ned_m", [float("nan")] * 3)
-    rpy = pose.get("rpy_deg", [float("nan")] * 3)
-    std = pose.get("std", {})
-    std_ned = std.get("ned_m", [float("nan")] * 3) if isinstance(std, dict) else [float("nan")] * 3
-    assert isinstance(ned, list) and isinstance(rpy, list)
+def _summary(pose: dict[str, Any], rate_hz: float) -> str:
+    nan3 = [math.nan] * 3
+    ned = pose.get("ned_m", nan3)
+    rpy = pose.get("rpy_deg", nan3)
+    std = pose.get("std", {}).get("ned_m", nan3)
     return (f"pose #{pose.get('seq')} {pose.get('state')}  {rate_hz:6.1f} Hz  "
             f"N {ned[0]:9.2f} E {ned[1]:9.2f} D {ned[2]:7.2f} m  "
-            f"yaw {rpy[2]:6.1f} deg  std N/E {std_ned[0]:.2f}/{std_ned[1]:.2f} m")
+            f"yaw {rpy[2]:6.1f} deg  std N/E {std[0]:.2f}/{std[1]:.2f} m")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -52,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     prefix = args.prefix.rstrip("/")
     lock = threading.Lock()
     arrivals: deque[float] = deque(maxlen=2000)
-    latest: list[dict[str, object]] = []
+    latest: list[dict[str, Any]] = []
     count = 0
     done = threading.Event()
 

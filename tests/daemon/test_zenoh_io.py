@@ -242,3 +242,28 @@ def test_listen_command_prints_poses(peer_daemon: tuple[_Daemon, str]) -> None:
     assert len(poses) >= 5
     seqs = [p["seq"] for p in poses]
     assert seqs == sorted(seqs) and poses[0]["ned_m"] == [10.25, -3.5, 0.75]
+
+
+def test_listen_summary_prints_rate(peer_daemon: tuple[_Daemon, str]) -> None:
+    daemon, endpoint = peer_daemon
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "daemon", "listen", "--connect", endpoint, "--prefix", "test/nav",
+         "--duration", "2.5"],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        est = make_estimate()
+        seq = 0
+        while proc.poll() is None and seq < 1000:
+            daemon.nav.publish_pose(encode_pose(est, seq, 0.0))
+            seq += 1
+            time.sleep(0.01)
+        out, err = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    lines = [line for line in out.splitlines() if line.startswith("pose #")]
+    assert lines, out
+    assert "navigating" in lines[-1] and "N     10.25 E     -3.50" in lines[-1]
+    rate = float(lines[-1].split("Hz")[0].split()[-1])
+    assert 40 < rate < 110  # published every 10 ms plus the loop's own time
