@@ -240,6 +240,7 @@ class Pipeline:
         # the published pose's error is that difference plus the filter's own error.
         self._pub_ring: list[tuple[float, ...]] = [()] * self._ring_size
         self._pred_var = [0.0] * 7
+        self._amb = config.filter.accel_bias  # horizontal accelerometer-bias sigma (m/s²)
         self._since_rebase = 0
 
     # ------------------------------------------------------------------ public streaming API
@@ -406,18 +407,19 @@ class Pipeline:
                  gx: float, gy: float, gz: float) -> None:
         if k == self._j:  # the alignment sample itself is the base
             return
-        bg, ba, eb = self._bg, self._ba, self._ebody
-        tx = (gx - bg[0] - eb[0]) * dt
-        ty = (gy - bg[1] - eb[1]) * dt
-        tz = (gz - bg[2] - eb[2]) * dt
+        bg, ba, ea = self._bg, self._ba, self._ebody
+        qw, qx, qy, qz = self._pq
+        c00, c01, c02, c10, c11, c12, c20, c21, c22 = quat_to_dcm(qw, qx, qy, qz)
+        # Earth rate is fixed in the pre-integration frame; seen from the body it turns.
+        tx = (gx - bg[0] - (c00 * ea[0] + c10 * ea[1] + c20 * ea[2])) * dt
+        ty = (gy - bg[1] - (c01 * ea[0] + c11 * ea[1] + c21 * ea[2])) * dt
+        tz = (gz - bg[2] - (c02 * ea[0] + c12 * ea[1] + c22 * ea[2])) * dt
         vx = (ax - ba[0]) * dt
         vy = (ay - ba[1]) * dt
         vz = (az - ba[2]) * dt
         bx = vx + 0.5 * (ty * vz - tz * vy)
         by = vy + 0.5 * (tz * vx - tx * vz)
         bz = vz + 0.5 * (tx * vy - ty * vx)
-        qw, qx, qy, qz = self._pq
-        c00, c01, c02, c10, c11, c12, c20, c21, c22 = quat_to_dcm(qw, qx, qy, qz)
         du0 = c00 * bx + c01 * by + c02 * bz
         du1 = c10 * bx + c11 * by + c12 * bz
         du2 = c20 * bx + c21 * by + c22 * bz
@@ -484,12 +486,12 @@ class Pipeline:
         if self._std_dirty:
             self._update_std()
             self._std_dirty = False
-        # Earth rate in the body frame, removed from the raw gyros by the predictor.
-        c = quat_to_dcm(qw, qx, qy, qz)
-        self._ebody = (c[0] * wn + c[6] * wd, c[1] * wn + c[7] * wd, c[2] * wn + c[8] * wd)
+        # Earth rate in the pre-integration frame (Mᵀ ω_ie), removed from the raw gyros.
+        self._ebody = (m[0] * wn + m[6] * wd, m[1] * wn + m[7] * wd, m[2] * wn + m[8] * wd)
         self._base = (bw, bx, by, bz, *m, vn, ve, vd, gn, ge, gd, pn, pe, pd,
                       ent[4], ent[5], ent[6], ent[7], ent[8], ent[9], ent[10],
-                      nav.lat, nav.lon, nav.h, rmh, rnh * cl)
+                      nav.lat, nav.lon, nav.h, rmh, rnh * cl, an, ae, ad, nav.g,
+                      quat_euler(qw, qx, qy, qz)[2], self._amb)
 
     def _publish(self, k: int, t: float) -> tuple[float, ...] | None:
         b = self._base
@@ -503,13 +505,15 @@ class Pipeline:
         dw0 = ent[7] - wj0 - uj0 * d
         dw1 = ent[8] - wj1 - uj1 * d
         dw2 = ent[9] - wj2 - uj2 * d
-        ovn = vn + m00 * du0 + m01 * du1 + m02 * du2 + gn * d
-        ove = ve + m10 * du0 + m11 * du1 + m12 * du2 + ge * d
-        ovd = vd + m20 * du0 + m21 * du1 + m22 * du2 + gd * d
         hd2 = 0.5 * d * d
         dn = vn * d + m00 * dw0 + m01 * dw1 + m02 * dw2 + gn * hd2
         de = ve * d + m10 * dw0 + m11 * dw1 + m12 * dw2 + ge * hd2
         dd = vd * d + m20 * dw0 + m21 * dw1 + m22 * dw2 + gd * hd2
+        # Coriolis on the velocity: ∫ a × v dt = a × (displacement), exact when turning.
+        an, ae, ad = b[34], b[35], b[36]
+        ovn = vn + m00 * du0 + m01 * du1 + m02 * du2 - (ae * dd - ad * de)
+        ove = ve + m10 * du0 + m11 * du1 + m12 * du2 - (ad * dn - an * dd)
+        ovd = vd + m20 * du0 + m21 * du1 + m22 * du2 + b[37] * d - (an * de - ae * dn)
         rw, rx, ry, rz = ent[0], ent[1], ent[2], ent[3]
         qw = bw * rw - bx * rx - by * ry - bz * rz
         qx = bw * rx + bx * rw + by * rz - bz * ry
@@ -520,8 +524,17 @@ class Pipeline:
         lon = b[30] + de / b[33]
         h = b[31] - dd
         s = self._std
+        s0, s1, s3, s4 = s[0], s[1], s[3], s[4]
+        # Turning over the horizon uncovers the accelerometer-bias/tilt ambiguity that the
+        # raw-IMU prediction carries: its error grows with 2|sin(Δψ/2)|.
+        turn = 2.0 * abs(math.sin(0.5 * (yaw - b[38]))) * b[39]
+        if turn > 0.0:
+            xv, xp = turn * d, turn * hd2
+            xv2, xp2 = xv * xv, xp * xp
+            s0, s1 = math.sqrt(s0 * s0 + xp2), math.sqrt(s1 * s1 + xp2)
+            s3, s4 = math.sqrt(s3 * s3 + xv2), math.sqrt(s4 * s4 + xv2)
         row = (t, pn + dn, pe + de, pd + dd, ovn, ove, ovd, roll, pitch, yaw,
-               s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], qw, qx, qy, qz, lat, lon, h)
+               s0, s1, s[2], s3, s4, s[5], s[6], s[7], s[8], qw, qx, qy, qz, lat, lon, h)
         if not math.isfinite(sum(row)):
             self.counters.nonfinite_estimates += 1
             self.state = NavState.LOST
@@ -805,6 +818,8 @@ class Pipeline:
                       [-math.tan(pitch) * cy, -math.tan(pitch) * sy, -1.0]])
         pa = a @ P[A0:A0 + 3, A0:A0 + 3] @ a.T
         att = np.sqrt(np.maximum(np.diag(pa), 0.0)).tolist()
+        if self._extended:
+            self._amb = math.sqrt(max(ekf.P[BA0, BA0], ekf.P[BA0 + 1, BA0 + 1], 0.0))
         pv = self._pred_var
         self._std = (math.sqrt(d[0] ** 2 + pv[0]), math.sqrt(d[1] ** 2 + pv[1]),
                      math.sqrt(d[2] ** 2 + pv[2]), math.sqrt(d[3] ** 2 + pv[3]),

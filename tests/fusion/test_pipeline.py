@@ -11,7 +11,7 @@ import pytest
 from fusion.dataset import Dataset
 from fusion.measurements import ImuSample, NavState, WheelSample, YawGyroSample
 from fusion.metrics import compute_metrics
-from fusion.pipeline import Pipeline, PipelineConfig, estimate_row, replay
+from fusion.pipeline import PassThrough, Pipeline, PipelineConfig, estimate_row, replay
 from fusion.sim import SensorErrors, SimRun, SlipEpisode, simulate
 
 END_S = 110.0  # 60 s alignment and 50 s of the loop keep the tests quick
@@ -204,3 +204,37 @@ def test_heading_keeps_being_aided_when_the_wheels_stop(short: Dataset) -> None:
     assert with_kvh.counters.updates - without.counters.updates > 80
     assert compute_metrics(poses, ds.truth).mean_abs_heading_deg < 0.1
     assert np.isfinite(poses).all()
+
+
+class _DelayedPassThrough(PassThrough):
+    """MCRA's 3.5 s latency without changing the samples."""
+
+    latency_samples = 699
+
+
+def test_predictor_over_the_mcra_horizon_is_exact_on_clean_data(run: SimRun) -> None:
+    """Same samples for predictor and filter, 3.5 s apart, through turns: the pre-integrated
+    prediction equals the filter's own strapdown to far below the sensor errors."""
+    ds = _cut(run.dataset, 100.0)
+    imu = run.clean_imu[run.clean_imu[:, 0] <= 100.0]
+    pipe = Pipeline(PipelineConfig.from_meta(ds.meta, "extended", mcra=False, free=True),
+                    denoiser=_DelayedPassThrough())
+    assert pipe.delay_samples == 699
+    published: dict[int, tuple[float, ...]] = {}
+    diffs = []
+    for r in imu.tolist():
+        j_before = pipe._j
+        est = pipe.push_imu(ImuSample(*r))
+        if est is not None:
+            published[pipe._k] = (est.vn, est.ve, est.vd, est.north_m, est.yaw_rad)
+        nav = pipe.nav
+        if nav is not None and pipe._j != j_before and pipe._j in published:
+            p = published[pipe._j]
+            north = pipe._frame.ned(nav.lat, nav.lon, nav.h)[0]
+            diffs.append((p[0] - nav.vn, p[1] - nav.ve, p[2] - nav.vd, p[3] - north,
+                          math.remainder(p[4] - nav.euler()[2], 2 * math.pi)))
+    d = np.abs(np.array(diffs))
+    assert d.shape[0] > 6000
+    assert d[:, :3].max() < 5e-4  # m/s
+    assert d[:, 3].max() < 2e-3  # m
+    assert d[:, 4].max() < 2e-6  # rad
