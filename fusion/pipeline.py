@@ -103,6 +103,7 @@ class PipelineConfig:
     # Gain of the running mean square of the predictor's difference from the filter (per
     # re-base, ~20-40 per second).
     predictor_var_gain: float = 0.01
+    std_every_s: float = 0.1
     # A KVH sample older than this at update time does not aid the heading.
     yaw_stale_s: float = 0.2
     # No aiding fused for this long while navigating: state DEGRADED.
@@ -241,6 +242,7 @@ class Pipeline:
         self._pub_ring: list[tuple[float, ...]] = [()] * self._ring_size
         self._pred_var = [0.0] * 7
         self._amb = config.filter.accel_bias  # horizontal accelerometer-bias sigma (m/s²)
+        self._std_t = -math.inf
         self._since_rebase = 0
 
     # ------------------------------------------------------------------ public streaming API
@@ -483,9 +485,11 @@ class Pipeline:
                 # Quick to grow (motion starts), slow to forget.
                 pv[i] += (a * 10.0 if e2 > pv[i] else a) * (e2 - pv[i])
             self._std_dirty = True
-        if self._std_dirty:
+        # The published sigmas change slowly: refresh them at most every ``std_every_s``.
+        if self._std_dirty and self._tj - self._std_t >= self.config.std_every_s:
             self._update_std()
             self._std_dirty = False
+            self._std_t = self._tj
         # Earth rate in the pre-integration frame (Mᵀ ω_ie), removed from the raw gyros.
         self._ebody = (m[0] * wn + m[6] * wd, m[1] * wn + m[7] * wd, m[2] * wn + m[8] * wd)
         self._base = (bw, bx, by, bz, *m, vn, ve, vd, gn, ge, gd, pn, pe, pd,

@@ -1,5 +1,8 @@
 """Replay throughput of the fusion pipeline as a multiple of real time, per configuration.
 
+Wall time and the process's CPU time are both printed: on a shared machine the CPU figure is
+the steadier one.
+
 Run: ``.venv/bin/python tests/benchmarks/bench_replay.py [--runs 3] [--seed 0]``. Simulates one
 ``ntu-loop`` run, then replays it several times per configuration and prints the median.
 """
@@ -32,14 +35,16 @@ def main() -> None:
     print(f"ntu-loop seed {args.seed}: {span:.1f} s of data, {len(ds.imu)} IMU samples, "
           f"median of {args.runs} runs")
     for label, mode, mcra, free in CONFIGS:
-        times = []
+        times, cpu = [], []
         for _ in range(args.runs):
             cfg = PipelineConfig.from_meta(ds.meta, mode, mcra, free)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             replay(ds, cfg)
             times.append(time.perf_counter() - t0)
-        med = statistics.median(times)
-        print(f"{label:<20} {med:7.3f} s  {span / med:7.1f}x real time  "
+            cpu.append(time.process_time() - c0)
+        med, med_cpu = statistics.median(times), statistics.median(cpu)
+        print(f"{label:<20} {med:7.3f} s wall  {span / med:7.1f}x real time  "
+              f"(CPU {med_cpu:6.3f} s, {span / med_cpu:6.1f}x)  "
               f"{1e6 * med / len(ds.imu):6.1f} us per IMU sample")
 
 
