@@ -200,7 +200,9 @@ class ErrorStateEkf:
             F[A0:A0 + 3, BG0:BG0 + 3] = cm
             F[EK, BK] = -1.0
         a = F * dt
-        phi = self.I + a + 0.5 * (a @ a)
+        # Eq. 17 keeps the first-order term; the extended mode adds the second (over a 0.1 s
+        # step it carries tilt into position).
+        phi = self.I + a + 0.5 * (a @ a) if self.params.extended else self.I + a
         P = phi @ self.P @ phi.T
         P[np.diag_indices_from(P)] += self.Q * dt
         self.P = 0.5 * (P + P.T)

@@ -49,7 +49,11 @@ def test_paper_model_couples_tilt_into_velocity_through_specific_force() -> None
     # [f×] with f = (0, 0, -g): δv̇_E = f_D φ_N... = -9.8 φ_N, δv̇_N = 0.
     assert ekf.P[V0 + 1, V0 + 1] == pytest.approx(9.8**2 * 1e-6, rel=1e-9)
     assert ekf.P[V0, V0] == pytest.approx(0.0, abs=1e-20)
-    assert ekf.P[1, V0 + 1] == pytest.approx(0.5 * 9.8**2 * 1e-6, rel=1e-9)
+    # Φ = I + FΔt (eq. 17, first order): position picks up tilt only through velocity, so
+    # after one step the position-tilt coupling is still zero.
+    assert ekf.P[1, A0] == 0.0
+    ekf.propagate(1.0, 0.0, 0.0, -9.8, C_LEVEL, W_IE, W_IE, 0.0)
+    assert ekf.P[1, A0] == pytest.approx(-9.8 * 1e-6, rel=1e-9)
 
 
 def test_gate_rejects_an_outlier_and_keeps_the_covariance() -> None:
