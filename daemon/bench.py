@@ -91,6 +91,7 @@ class BenchOptions:
     loop: bool = False  # loop the fakes' streams (runs longer than the scenario)
     fake_tick_s: float = 0.002
     daemon_debug: bool = False  # -vv: debug log (thread ids, every state change)
+    ros2_odometry_key: str = ""
     extra_env: dict[str, str] = field(default_factory=dict)
 
 
@@ -149,7 +150,8 @@ class Bench:
         m = self.meta
         o = self.opts
         zenoh: dict[str, Any] = {"mode": o.zenoh_mode, "prefix": o.prefix,
-                                 "pose_rate_hz": o.pose_rate_hz}
+                                 "pose_rate_hz": o.pose_rate_hz,
+                                 "ros2_odometry_key": o.ros2_odometry_key}
         if o.zenoh_mode == "client":
             zenoh["connect"] = [self.router_endpoint]
         else:
@@ -258,6 +260,17 @@ class Bench:
                       self._session.declare_subscriber(f"{prefix}/status", on_status)]
 
     # ---- observation -----------------------------------------------------------------------
+    def put(self, key: str, payload: bytes) -> None:
+        """Publish on the bench's zenoh session (e.g. a set_pose request)."""
+        self._session.put(key, payload)
+
+    def collect(self, key: str) -> list[bytes]:
+        """Start collecting the payloads published on ``key``; the list fills as they come."""
+        got: list[bytes] = []
+        self._subs.append(self._session.declare_subscriber(
+            key, lambda sample: got.append(sample.payload.to_bytes())))
+        return got
+
     def daemon_alive(self) -> bool:
         if self._session is None:
             return False

@@ -85,10 +85,18 @@ def test_garbage_bursts_are_survived(make_bench: Callable[..., Bench]) -> None:
     assert bench.metrics().rms_horizontal_m < 1.0
 
 
-def test_invalid_kvh_flag_degrades(make_bench: Callable[..., Bench]) -> None:
+def test_invalid_kvh_flag_degrades_and_set_pose_heading(make_bench: Callable[..., Bench]
+                                                        ) -> None:
     bench = make_bench(fake_faults={"kvh": {"invalid_rate": 1.0}})
+    # While aligning, a set_pose gives the initial heading (the simulated truck faces 60 deg).
+    assert bench.wait_state({"aligning"}, 20.0) is not None, daemon_log(bench)
+    bench.put("truck/nav/set_pose", b'{"heading_deg": 75.0}')
+    bench.put("truck/nav/set_pose", b'{"heading_deg": "east"}')  # rejected, counted
     hit = bench.poll_status(_problem("yaw_gyro", "invalid"), 25.0)
     assert hit is not None, daemon_log(bench)
     assert "yaw_gyro invalid" in hit[1]["words"]
     assert hit[1]["sensors"]["yaw_gyro"]["rate_hz"] > 0  # it talks, but says it is not good
+    assert hit[1]["fusion"]["set_pose"] == 1 and hit[1]["set_pose_rejected"] == 1
+    first = next(p for p in bench.pose_objects() if p["state"] in ("navigating", "degraded"))
+    assert abs(first["rpy_deg"][2] - 75.0) < 1.0
     assert bench.stop() == 0

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import signal
 import socket
+import struct
 import threading
 import time
 from collections.abc import Callable
@@ -83,7 +84,8 @@ def test_notify_ready_watchdog_stall_stopping(make_bench: Callable[..., Bench],
 
 
 def test_client_mode_through_a_router(make_bench: Callable[..., Bench]) -> None:
-    bench = make_bench(zenoh_mode="client")
+    bench = make_bench(zenoh_mode="client", ros2_odometry_key="rt/odom")
+    odom = bench.collect("rt/odom")
     # The bench's own subscriber only knows the router; the daemon is a client of it.
     assert "connect" in bench.config_dict()["zenoh"]
     assert "listen" not in bench.config_dict()["zenoh"]
@@ -94,4 +96,11 @@ def test_client_mode_through_a_router(make_bench: Callable[..., Bench]) -> None:
     n = len(bench.poses)
     time.sleep(1.0)
     assert len(bench.poses) > n + 40  # 20 Hz device time at x4: about 80 a second
+    # nav_msgs/Odometry in CDR rides along, one per pose, frames odom / base_link.
+    assert len(odom) > 40
+    msg = odom[-1]
+    assert msg[:4] == b"\x00\x01\x00\x00"
+    (n_frame,) = struct.unpack_from("<I", msg, 4 + 8)
+    assert msg[4 + 12:4 + 12 + n_frame] == b"odom\0"
+    assert b"base_link\0" in msg
     assert bench.stop() == 0
