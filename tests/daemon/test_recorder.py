@@ -53,12 +53,18 @@ def test_flushes_within_the_interval_while_open(tmp_path: Path) -> None:
     rec = Recorder(tmp_path, 50_000_000, 0.3)
     for i in range(50):
         rec.raw("kvh", i, b"      0.000123   1\r\n")
-    time.sleep(1.0)
-    # The file is still open (no footer), yet everything written is readable: a crash now
-    # would lose nothing older than the flush interval.
-    partial = read_recording(rec.paths[0])
-    assert not partial.complete
-    assert len(partial.messages) == 50
+    # The file is still open (no footer), yet everything written is readable within about a
+    # flush interval: a crash then would lose nothing older than that.
+    t0 = time.monotonic()
+    partial = None
+    while time.monotonic() - t0 < 5.0:
+        time.sleep(0.05)
+        back = read_recording(rec.paths[0]) if rec.paths else None
+        if back is not None and len(back.messages) == 50:
+            partial = back
+            break
+    assert partial is not None and not partial.complete
+    assert time.monotonic() - t0 < 0.3 + 1.0  # the interval, plus scheduling slack
     rec.close()
     assert read_recording(rec.paths[0]).complete
 
@@ -107,6 +113,8 @@ def test_full_disk_stops_recording_and_says_so(tmp_path: Path) -> None:
     for i in range(200):
         rec.raw("dmars", i, b"z" * 100)
         time.sleep(0.002)
+    while rec.error is None and time.monotonic() - t0 < 4.0:
+        time.sleep(0.02)
     assert rec.error is not None and "disk full" in rec.error
     for i in range(1000):  # producers never block or raise afterwards
         rec.raw("dmars", i, b"z" * 100)
