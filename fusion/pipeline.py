@@ -228,11 +228,9 @@ class Pipeline:
         self._pq = (1.0, 0.0, 0.0, 0.0)
         self._pu = [0.0, 0.0, 0.0]
         self._pw = [0.0, 0.0, 0.0]
-        self._pt_last = 0.0
         self._ebody = (0.0, 0.0, 0.0)
         self._base: tuple[float, ...] = ()
         self._std = (0.0,) * 9
-        self._h = np.zeros((8, fp.states))
         self._published: tuple[float, ...] = ()
         self._dirty = True  # the filter state was corrected since the last re-base
         self._std_dirty = True  # the covariance changed since the standard deviations
@@ -260,6 +258,23 @@ class Pipeline:
 
     def push_wheels(self, s: WheelSample) -> None:
         self._wheel(s.t, s.left_rad_s, s.right_rad_s, s.valid)
+
+    @property
+    def last_estimate(self) -> Estimate | None:
+        """The most recently published pose (None before alignment has ended)."""
+        return self._estimate(self._published) if self._published else None
+
+    def status(self) -> dict[str, object]:
+        """Filter health for the 1 Hz status message: state, counters, biases, lag."""
+        return {
+            "state": str(self.state),
+            "mode": self.config.filter.mode,
+            "mcra": self.config.mcra,
+            "delay_s": self._horizon_s,
+            "filter_lag_s": (self._last_t - self._tj) if self.nav is not None else None,
+            "counters": self.counters.as_dict(),
+            "biases": self.biases(),
+        }
 
     def set_pose(self, heading_rad: float) -> None:
         """Initial heading (before alignment ends), e.g. from a ``set_pose`` message."""
@@ -397,7 +412,6 @@ class Pipeline:
         while self._yaw_q and self._yaw_q[0][0] <= t:
             self._yaw_q.popleft()
             self.counters.yaw_late += 1
-        self._pt_last = t
         self._ring[k % self._ring_size] = (*self._pq, *self._pu, *self._pw, t)
         self._rebase()
         self.state = NavState.NAVIGATING

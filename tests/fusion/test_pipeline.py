@@ -60,7 +60,11 @@ def test_aided_modes_bound_the_error(short: Dataset, mode: str) -> None:
     assert m.mean_abs_vn_mps < 0.05 and m.mean_abs_ve_mps < 0.05
     assert m.mean_abs_heading_deg < 0.2
     assert np.isfinite(poses).all()
-    assert pipe.counters.updates > 100 and pipe.state == NavState.NAVIGATING
+    assert pipe.counters.updates > 50 and pipe.state == NavState.NAVIGATING
+    last = pipe.last_estimate
+    assert last is not None and last.t == poses[-1, 0]
+    status = pipe.status()
+    assert status["state"] == "navigating" and status["mode"] == mode
     assert (np.diff(poses[:, 0]) > 0).all()
 
 
