@@ -111,7 +111,7 @@ class Bench:
             self._tmp = tempfile.TemporaryDirectory(prefix="aided-ins-bench-")
             self.dir = Path(self._tmp.name)
         else:
-            self.dir = Path(opts.workdir)
+            self.dir = Path(opts.workdir).resolve()  # the daemon runs with cwd here
             self.dir.mkdir(parents=True, exist_ok=True)
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.router_endpoint = f"tcp/127.0.0.1:{free_port()}"
