@@ -277,9 +277,28 @@ class Pipeline:
         }
 
     def set_pose(self, heading_rad: float) -> None:
-        """Initial heading (before alignment ends), e.g. from a ``set_pose`` message."""
-        if self.nav is None:
+        """Heading from a ``set_pose`` message: the initial heading before alignment ends; a
+        heading reset of the filter (and of the KVH reference) afterwards."""
+        nav, ekf = self.nav, self.ekf
+        if nav is None or ekf is None:
             self.config.initial_heading_deg = heading_rad / _DEG
+            return
+        d = math.remainder(heading_rad - nav.euler()[2], 2.0 * math.pi)
+        nav.correct(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, d)
+        # The vehicle moves along its body: its velocity turns with the heading.
+        cd, sd = math.cos(d), math.sin(d)
+        nav.vn, nav.ve = cd * nav.vn - sd * nav.ve, sd * nav.vn + cd * nav.ve
+        self._yaw_k += d
+        # The new heading is known to the configured initial accuracy, uncorrelated.
+        var = self.config.filter.init_heading_std ** 2
+        for i in (A0 + 2, EK) if self._extended else (A0 + 2,):
+            ekf.P[i, :] = 0.0
+            ekf.P[:, i] = 0.0
+            ekf.P[i, i] = var
+        if self._extended:
+            ekf.P[EK, A0 + 2] = ekf.P[A0 + 2, EK] = -var
+        self._dirty = self._std_dirty = True
+        self._rebase()
 
     # ------------------------------------------------------------------ aiding arrival
     def _yaw(self, t: float, rate: float, valid: bool) -> None:

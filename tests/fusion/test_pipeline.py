@@ -242,3 +242,32 @@ def test_predictor_over_the_mcra_horizon_is_exact_on_clean_data(run: SimRun) -> 
     assert d[:, :3].max() < 5e-4  # m/s
     assert d[:, 3].max() < 2e-3  # m
     assert d[:, 4].max() < 2e-6  # rad
+
+
+def test_set_pose_resets_the_heading_after_alignment(short: Dataset) -> None:
+    ds = _cut(short, 80.0)
+    pipe = Pipeline(PipelineConfig.from_meta(ds.meta, "extended", mcra=False))
+    assert ds.truth is not None
+    truth = {round(r[0], 3): r for r in ds.truth.tolist()}
+    errors = []
+    events = sorted([(r[0], 2, r) for r in ds.imu.tolist()]
+                    + [(r[0], 1, r) for r in ds.wheels.tolist()]
+                    + [(r[0], 0, r) for r in ds.yaw_gyro.tolist()], key=lambda e: (e[0], e[1]))
+    for t, kind, r in events:
+        if kind == 0:
+            pipe.push_yaw_gyro(YawGyroSample(r[0], r[1]))
+        elif kind == 1:
+            pipe.push_wheels(WheelSample(r[0], r[1], r[2]))
+        else:
+            est = pipe.push_imu(ImuSample(*r))
+            assert est is not None or t <= 60.0
+            if est is not None and abs(t - 70.0) < 1e-9:
+                pipe.set_pose(est.yaw_rad + math.radians(5.0))
+            if est is not None and t > 70.5:
+                errors.append(math.degrees(est.yaw_rad) - truth[round(t, 3)][9])
+    # The heading follows the request and the KVH aiding keeps it there (heading itself is
+    # unobservable), the wheels and KVH go on being fused.
+    assert len(errors) > 1500
+    assert np.allclose(errors, 5.0, atol=0.1)
+    assert pipe.counters.updates_gated < 5
+    assert np.isfinite(pipe.ekf.P).all() if pipe.ekf is not None else False
