@@ -92,6 +92,8 @@ class BenchOptions:
     fake_tick_s: float = 0.002
     daemon_debug: bool = False  # -vv: debug log (thread ids, every state change)
     ros2_odometry_key: str = ""
+    # Alignment the daemon is told to do (simulator s); None: the scenario's stationary span.
+    alignment_s: float | None = None
     extra_env: dict[str, str] = field(default_factory=dict)
 
 
@@ -165,7 +167,9 @@ class Bench:
             },
             "vehicle": {f.name: getattr(m.vehicle, f.name) for f in fields(m.vehicle)},
             "sensors": {f.name: getattr(m.sensors, f.name) for f in fields(m.sensors)},
-            "fusion": {"mode": o.mode, "alignment_s": max(1.0, m.alignment_end_s - 1.0),
+            "fusion": {"mode": o.mode,
+                       "alignment_s": (o.alignment_s if o.alignment_s is not None
+                                       else max(1.0, m.alignment_end_s - 1.0)),
                        "mcra": {"enabled": o.mcra}},
             "initial_pose": {"latitude_deg": m.origin.latitude_deg,
                              "longitude_deg": m.origin.longitude_deg,
@@ -187,7 +191,7 @@ class Bench:
 
             self._router = open_session("router", listen=[self.router_endpoint])
         # The epoch is a little ahead: the daemon and the fakes are up by then.
-        self.epoch = time.monotonic() + 4.0
+        self.epoch = time.monotonic() + 2.5
         try:
             self.start_daemon()
             self.subscribe()

@@ -13,6 +13,9 @@ from daemon.bench import Bench, BenchOptions
 # A short scenario at a speed factor: 'straight' aligns for 30 s of simulated time, then drives.
 SPEED = 4.0
 SCENARIO = "straight"
+# Tests of states and plumbing align for a few simulated seconds only (the truck is parked for
+# the first 30 s): navigating starts sooner, and a parked truck is navigation all the same.
+ALIGN_S = 6.0
 
 
 @pytest.fixture

@@ -11,7 +11,7 @@ import pytest
 
 from daemon.bench import Bench
 
-from .conftest import daemon_log, wait_navigating
+from .conftest import ALIGN_S, daemon_log, wait_navigating
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(150)]
 
@@ -32,7 +32,7 @@ def _wait_log_line(bench: Bench, name: str, text: str, timeout_s: float = 10.0) 
 
 
 def test_vanish_silence_and_recovery(make_bench: Callable[[], Bench]) -> None:
-    bench = make_bench()
+    bench = make_bench(alignment_s=ALIGN_S)
     wait_navigating(bench)
 
     # The KVH process is killed: its pty vanishes, the yaw gyro goes silent -> degraded.
@@ -70,7 +70,7 @@ def test_vanish_silence_and_recovery(make_bench: Callable[[], Bench]) -> None:
 
 
 def test_garbage_bursts_are_survived(make_bench: Callable[..., Bench]) -> None:
-    bench = make_bench(fake_faults={"dmars": {"garbage_per_s": 8.0},
+    bench = make_bench(alignment_s=ALIGN_S, fake_faults={"dmars": {"garbage_per_s": 8.0},
                                     "kvh": {"garbage_per_s": 8.0}})
     status = wait_navigating(bench)
     time.sleep(2.0)
@@ -87,9 +87,10 @@ def test_garbage_bursts_are_survived(make_bench: Callable[..., Bench]) -> None:
 
 def test_invalid_kvh_flag_degrades_and_set_pose_heading(make_bench: Callable[..., Bench]
                                                         ) -> None:
-    bench = make_bench(fake_faults={"kvh": {"invalid_rate": 1.0}})
+    bench = make_bench(alignment_s=ALIGN_S, fake_faults={"kvh": {"invalid_rate": 1.0}})
     # While aligning, a set_pose gives the initial heading (the simulated truck faces 60 deg).
-    assert bench.wait_state({"aligning"}, 20.0) is not None, daemon_log(bench)
+    assert bench.poll_status(lambda s: s["state"] == "aligning", 20.0) is not None, \
+        daemon_log(bench)
     bench.put("truck/nav/set_pose", b'{"heading_deg": 75.0}')
     bench.put("truck/nav/set_pose", b'{"heading_deg": "east"}')  # rejected, counted
     hit = bench.poll_status(_problem("yaw_gyro", "invalid"), 25.0)

@@ -16,7 +16,7 @@ import pytest
 
 from daemon.bench import Bench
 
-from .conftest import daemon_log, wait_navigating
+from .conftest import ALIGN_S, daemon_log, wait_navigating
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(120)]
 
@@ -53,7 +53,7 @@ def test_notify_ready_watchdog_stall_stopping(make_bench: Callable[..., Bench],
                                               tmp_path: Path) -> None:
     listener = NotifyListener(tmp_path / "notify.sock")
     try:
-        bench = make_bench(extra_env={
+        bench = make_bench(alignment_s=ALIGN_S, extra_env={
             "NOTIFY_SOCKET": str(tmp_path / "notify.sock"), "WATCHDOG_USEC": "1000000",
             "AIDED_INS_TEST_HOOKS": "1", "AIDED_INS_STALL_S": "3"})
         wait_navigating(bench)
@@ -84,7 +84,7 @@ def test_notify_ready_watchdog_stall_stopping(make_bench: Callable[..., Bench],
 
 
 def test_client_mode_through_a_router(make_bench: Callable[..., Bench]) -> None:
-    bench = make_bench(zenoh_mode="client", ros2_odometry_key="rt/odom")
+    bench = make_bench(alignment_s=ALIGN_S, zenoh_mode="client", ros2_odometry_key="rt/odom")
     odom = bench.collect("rt/odom")
     # The bench's own subscriber only knows the router; the daemon is a client of it.
     assert "connect" in bench.config_dict()["zenoh"]
