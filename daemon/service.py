@@ -50,6 +50,10 @@ log = logging.getLogger(__name__)
 EX_UNAVAILABLE = 69
 
 
+class DeviceConfigError(ValueError):
+    """A device the configuration describes cannot be set up (e.g. an unreadable DBC)."""
+
+
 class Reader(Protocol):
     def read(self, timeout: float = ...) -> list[Any]: ...
     def health(self) -> Any: ...
@@ -190,7 +194,10 @@ class Service:
         raw_sink = (lambda name, t, data: rec.raw(name, round(t * 1e9), data)) if rec else None
         can_sink = ((lambda t, aid, data: rec.can(round(t * 1e9), aid, data))
                     if rec else None)
-        self.readers = make_readers(self.cfg, raw_sink, can_sink)
+        try:
+            self.readers = make_readers(self.cfg, raw_sink, can_sink)
+        except Exception as exc:  # cantools and the codecs raise many kinds for a bad file
+            raise DeviceConfigError(f"devices: {type(exc).__name__}: {exc}") from exc
         if self.opts.time_scale != 1.0:
             _scale_clocks(self.readers, self.opts.time_scale)
             log.warning("bench time scale %.3g: sample times are device time",

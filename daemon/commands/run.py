@@ -42,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
     import zenoh
 
     from daemon.pipeline_factory import PipelineUnavailable
-    from daemon.service import EX_UNAVAILABLE, Service
+    from daemon.service import EX_UNAVAILABLE, DeviceConfigError, Service
 
     try:
         service = Service(cfg, text)
@@ -65,6 +65,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"aided-ins: zenoh: {exc}", file=sys.stderr)
         service.close()
         return EX_UNAVAILABLE
+    except DeviceConfigError as exc:
+        print(f"aided-ins: configuration error: {exc}", file=sys.stderr)
+        service.close()
+        return EX_CONFIG
     try:
         while not service.wait(0.5):
             pass

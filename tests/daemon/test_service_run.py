@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -31,3 +32,18 @@ def test_missing_file_and_unknown_key(tmp_path: Path) -> None:
     bad.write_text("version = 1\n[devices.imu]\nprot = '/dev/dmars'\n")
     proc = _run(bad)
     assert proc.returncode == 78 and "devices.imu.prot" in proc.stderr
+
+
+def test_unreadable_dbc_exits_78(tmp_path: Path) -> None:
+    dbc = tmp_path / "truck.dbc"
+    dbc.write_text("this is not a DBC file\n")
+    bad = tmp_path / "dbc.toml"
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    bad.write_text(f"version = 1\n[devices.wheels]\ndbc = '{dbc}'\n"
+                   f"[recording]\nenabled = false\n"
+                   f"[zenoh]\nlisten = ['tcp/127.0.0.1:{port}']\n")
+    proc = _run(bad)
+    assert proc.returncode == 78, proc.stderr
+    assert "configuration error: devices" in proc.stderr
