@@ -179,6 +179,9 @@ class NavCore:
             state = est.state
             if state is NavState.NAVIGATING and self.problems:
                 state = NavState.DEGRADED
+            elif state is NavState.DEGRADED and not self.problems:
+                # The pipeline's own judgement: samples arrive but none could be fused.
+                self.problems = {"aiding": "not fused"}
             if state is not est.state:
                 est = replace(est, state=state)
             self.state = state

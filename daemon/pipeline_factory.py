@@ -54,7 +54,11 @@ def pipeline_from_config(cfg: Config, time_scale: float = 1.0) -> Any:
         imu_rate_hz=cfg.sensors.imu_rate_hz,
         mcra=cfg.fusion.mcra.enabled,
     )
-    pc.reorder_window_s *= max(1.0, time_scale)
+    if time_scale > 1.0:
+        # On the bench a wheel batch through python-can's slcan over a pty can be held back a
+        # few hundred milliseconds on a loaded machine; wait that long (in device time).
+        pc.reorder_window_s = max(pc.reorder_window_s, 0.3) * time_scale
+        pc.degraded_after_s *= time_scale
     if cfg.fusion.mcra.enabled:
         from fusion.mcra import Mcra
 
