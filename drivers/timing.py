@@ -19,22 +19,55 @@ from numpy.typing import NDArray
 
 
 class CounterClock:
-    """Maps an unwrapped sample index (int, +1 per device sample) to host monotonic seconds."""
+    """Maps an unwrapped sample index (int, +1 per device sample) to host monotonic seconds.
+
+    Cheap per batch, since a reader calls it on every read: the lower envelope is a sliding
+    minimum (a monotonic deque, amortised O(1)) and the rate is refitted at most once per
+    ``refit_s`` of host time (it drifts slowly).
+    """
 
     def __init__(self, rate_hz: float, *, window_s: float = 2.0, latency_s: float = 0.0,
-                 learn_rate: bool = False, rate_window_s: float = 20.0) -> None:
+                 learn_rate: bool = False, rate_window_s: float = 20.0,
+                 refit_s: float = 1.0) -> None:
         self.nominal_rate_hz = rate_hz
         self.rate_hz = rate_hz
         self.window_s = window_s
         self.latency_s = latency_s
         self.learn_rate = learn_rate
         self.rate_window_s = rate_window_s
+        self.refit_s = refit_s
         self._anchors: deque[tuple[float, int]] = deque()  # (host time, index), one per batch
+        # (host time, host time - index / rate) with increasing second element: its head is the
+        # minimum over the window.
+        self._envelope: deque[tuple[float, float]] = deque()
+        self._last_fit = -np.inf
         self._last_t = -np.inf
 
     def reset(self) -> None:
         """The counter restarted or jumped: forget the fit (the rate estimate stays)."""
         self._anchors.clear()
+        self._envelope.clear()
+
+    def _push_envelope(self, host_t: float, index: int) -> None:
+        env = self._envelope
+        value = host_t - index / self.rate_hz
+        while env and env[-1][1] >= value:
+            env.pop()
+        env.append((host_t, value))
+
+    def _refit_rate(self, host_t: float) -> None:
+        self._last_fit = host_t
+        a = np.array(self._anchors, dtype=np.float64)
+        if a.shape[0] < 8 or a[-1, 0] - a[0, 0] < 2.0:
+            return
+        slope = float(np.polyfit(a[:, 0] - a[0, 0], a[:, 1] - a[0, 1], 1)[0])
+        if not 0.8 * self.nominal_rate_hz < slope < 1.2 * self.nominal_rate_hz:
+            return
+        self.rate_hz = slope
+        self._envelope.clear()  # its values depend on the rate
+        for h, i in self._anchors:
+            if h >= host_t - self.window_s:
+                self._push_envelope(h, i)
 
     def stamp(self, index: NDArray[np.int64], host_t: float) -> NDArray[np.float64]:
         """Times of samples ``index`` (ascending) all received by ``host_t``."""
@@ -46,13 +79,13 @@ class CounterClock:
         horizon = max(self.window_s, self.rate_window_s if self.learn_rate else 0.0)
         while len(anchors) > 2 and host_t - anchors[0][0] > horizon:
             anchors.popleft()
-        a = np.array(anchors, dtype=np.float64)
-        if self.learn_rate and a.shape[0] >= 8 and a[-1, 0] - a[0, 0] >= 2.0:
-            slope = float(np.polyfit(a[:, 0], a[:, 1], 1)[0])
-            if 0.8 * self.nominal_rate_hz < slope < 1.2 * self.nominal_rate_hz:
-                self.rate_hz = slope
-        recent = a[a[:, 0] >= host_t - self.window_s]
-        offset = float(np.min(recent[:, 0] - recent[:, 1] / self.rate_hz))
+        self._push_envelope(host_t, last)
+        if self.learn_rate and host_t - self._last_fit >= self.refit_s:
+            self._refit_rate(host_t)
+        env = self._envelope
+        while env[0][0] < host_t - self.window_s:
+            env.popleft()
+        offset = env[0][1]
         t = offset + index.astype(np.float64) / self.rate_hz - self.latency_s
         # never earlier than what was already published: time stamps are monotonic per device
         t = np.maximum(t, self._last_t)
