@@ -170,7 +170,7 @@ class Bench:
             "fusion": {"mode": o.mode,
                        "alignment_s": (o.alignment_s if o.alignment_s is not None
                                        else max(1.0, m.alignment_end_s - 1.0)),
-                       "mcra": {"enabled": o.mcra}},
+                       "noise_reduction": "mcra" if o.mcra else "none"},
             "initial_pose": {"latitude_deg": m.origin.latitude_deg,
                              "longitude_deg": m.origin.longitude_deg,
                              "height_m": m.origin.height_m,

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from daemon.schema import SchemaError, build
 from fusion.dataset import SensorSpecs, VehicleGeometry
+from fusion.mcra import McraParams
 
 CONFIG_VERSION = 1
 BENCH_DIR = "/tmp/aided-ins"
@@ -74,25 +75,12 @@ class Devices:
 
 
 @dataclass(slots=True)
-class McraSection:
-    """Accelerometer noise reduction; symbols as in the paper (DESIGN.md 4.1)."""
-
-    enabled: bool = True
-    frame_len: int = field(default=700, metadata={"min": 8, "max": 65536})  # N
-    hop: int = field(default=350, metadata={"min": 1, "max": 65536})  # M
-    alpha_s: float = field(default=0.8, metadata={"min": 0.0, "max": 0.999})
-    alpha_p: float = field(default=0.1, metadata={"min": 0.0, "max": 0.999})
-    alpha_d: float = field(default=0.95, metadata={"min": 0.0, "max": 0.999})
-    min_window_frames: int = field(default=15, metadata={"min": 1, "max": 10000})  # L
-    delta: float = field(default=5.0, metadata={"gt": 1.0})
-    low_cut_hz: float = field(default=1.0, metadata={"min": 0.0})
-    spectral_floor: float = field(default=0.1, metadata={"min": 0.0, "max": 1.0})
-
-
-@dataclass(slots=True)
 class FusionSection:
     mode: str = field(default="extended", metadata={"choices": ("paper", "extended")})
-    mcra: McraSection = field(default_factory=McraSection)
+    # "mcra": the filter runs on MCRA-reduced accelerometers (DESIGN 4.1); "none": raw.
+    noise_reduction: str = field(default="mcra", metadata={"choices": ("mcra", "none")})
+    # The paper's symbols and defaults, with delta calibrated (fusion/mcra.py documents each).
+    mcra: McraParams = field(default_factory=McraParams)
     # Stationary alignment before navigating starts.
     alignment_s: float = field(default=60.0, metadata={"gt": 0.0, "max": 3600.0})
 
@@ -167,12 +155,6 @@ def _check_cross_rules(cfg: Config) -> None:
         if (rule_gt and value <= 0) or value < 0:
             raise SchemaError(f"sensors.{f.name}", f"must be {'>' if rule_gt else '>='} 0, "
                               f"got {value}")
-    mcra = cfg.fusion.mcra
-    if mcra.hop > mcra.frame_len:
-        raise SchemaError("fusion.mcra.hop", f"must be <= fusion.mcra.frame_len ({mcra.frame_len})")
-    if mcra.frame_len % mcra.hop:
-        raise SchemaError("fusion.mcra.hop",
-                          f"must divide fusion.mcra.frame_len ({mcra.frame_len}) exactly")
     if cfg.devices.yaw_gyro.axis_sign == 0:
         raise SchemaError("devices.yaw_gyro.axis_sign", "must be 1 or -1")
     if cfg.zenoh.mode == "client" and not cfg.zenoh.connect:

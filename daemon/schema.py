@@ -119,7 +119,10 @@ def build(cls: type[T], data: typing.Mapping[str, Any], prefix: str = "") -> T:
             kwargs[name] = _convert(key, hints[name], data[name], f.metadata)
         elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
             raise SchemaError(key, "required value is missing")
-    return cls(**kwargs)
+    try:
+        return cls(**kwargs)
+    except ValueError as exc:  # the dataclass's own cross-field rules (__post_init__)
+        raise SchemaError(prefix, str(exc)) from exc
 
 
 def to_dict(obj: Any) -> dict[str, Any]:

@@ -41,6 +41,7 @@ from fusion import earth
 from fusion.alignment import Aligner, AlignmentResult
 from fusion.dataset import Dataset, DatasetMeta, FloatArray, VehicleGeometry
 from fusion.ekf import A0, BA0, BG0, BK, EK, SC, ErrorStateEkf, FilterParams
+from fusion.mcra import Mcra, McraParams
 from fusion.measurements import Estimate, ImuSample, NavState, WheelSample, YawGyroSample
 from fusion.odometry import imu_velocity, planar_velocity
 from fusion.strapdown import LocalFrame, Strapdown, euler_quat, quat_euler, quat_to_dcm
@@ -89,6 +90,7 @@ class PipelineConfig:
     alignment_duration_s: float = 30.0
     imu_rate_hz: float = 200.0
     mcra: bool = True
+    mcra_params: McraParams = field(default_factory=McraParams)
     free: bool = False  # free-running INS after alignment (no aiding at all)
     reorder_window_s: float = 0.05
     # Covariance propagated every ``cov_every`` IMU samples; aiding fused every
@@ -162,8 +164,7 @@ class Counters:
 def make_denoiser(config: PipelineConfig) -> Denoiser:
     if not config.mcra:
         return PassThrough()
-    from fusion.mcra import Mcra
-    return Mcra(channels=3, rate_hz=config.imu_rate_hz)
+    return Mcra(config.mcra_params, channels=3, rate_hz=config.imu_rate_hz)
 
 
 class Pipeline:

@@ -41,14 +41,10 @@ def run(args: argparse.Namespace) -> int:
 
     import zenoh
 
-    from daemon.pipeline_factory import PipelineUnavailable
     from daemon.service import EX_UNAVAILABLE, DeviceConfigError, Service
 
     try:
         service = Service(cfg, text)
-    except PipelineUnavailable as exc:
-        print(f"aided-ins: {exc}", file=sys.stderr)
-        return 70
     except (ValueError, OSError) as exc:  # e.g. a DBC the codec refuses, a mounting too tilted
         print(f"aided-ins: configuration error: {exc}", file=sys.stderr)
         return EX_CONFIG

@@ -11,7 +11,7 @@ from fusion.measurements import ImuSample, NavState, WheelSample, YawGyroSample
 
 def _cfg(rate_hz: float = 50.0) -> Config:
     return config_from_dict({"version": 1, "fusion": {"alignment_s": 2.0,
-                                                       "mcra": {"enabled": False}},
+                                                       "noise_reduction": "none"},
                              "zenoh": {"pose_rate_hz": rate_hz}})
 
 
