@@ -181,10 +181,11 @@ def _exercise(daemon: _Daemon, consumer: object) -> None:
     for p in payloads:
         daemon.nav.publish_pose(p)
         daemon.nav.publish_odometry(odometry_cdr(est, 0.0))
+        time.sleep(0.005)  # at most the IMU rate, as the daemon publishes
     # Poses are published with congestion control DROP (a late pose is useless), so a loaded
-    # machine may lose a few; what arrives is intact and in order.
+    # machine may lose one or two even at this rate; what arrives is intact and in order.
     assert _wait(lambda: len(got["pose"]) == 20 and len(got["odom"]) == 20, 3.0) or (
-        len(got["pose"]) >= 10 and len(got["odom"]) >= 10)
+        len(got["pose"]) >= 18 and len(got["odom"]) >= 18), (len(got["pose"]), len(got["odom"]))
     index = [payloads.index(p) for p in got["pose"]]
     assert index == sorted(set(index))
     status = status_from_reply(consumer.get("test/nav/status", timeout=3))  # type: ignore[attr-defined]
