@@ -97,7 +97,7 @@ class SerialLink:
         self._next_try = time.monotonic() + self.backoff_initial_s
 
     def read(self, timeout: float) -> bytes:
-        """Bytes received within ``timeout`` s (b'' on time-out or while the port is away)."""
+        """Bytes received within about ``timeout`` s (b"" on time-out or while the port is away)."""
         deadline = time.monotonic() + timeout
         while self._ser is None:
             if self._try_open():
@@ -109,7 +109,10 @@ class SerialLink:
         ser = self._ser
         assert ser is not None
         try:
-            ser.timeout = max(0.0, deadline - time.monotonic())
+            # pyserial reconfigures the port (tcsetattr) on every timeout change, so it is set
+            # only when the caller's timeout changes, not to the time left on each read.
+            if ser.timeout != timeout:
+                ser.timeout = timeout
             data = ser.read(max(1, ser.in_waiting))
             if data:
                 waiting = ser.in_waiting
