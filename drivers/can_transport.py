@@ -16,6 +16,7 @@ the counter steps over the learnt rate. A sample whose delta chain is broken has
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import time
@@ -79,6 +80,7 @@ class WheelReader:
         kwargs = dict(self.bus_kwargs)
         if self.bitrate is not None and self.interface not in ("virtual", "udp_multicast"):
             kwargs["bitrate"] = self.bitrate
+        bus = None
         try:
             bus = can.Bus(interface=self.interface, channel=self.channel, **kwargs)
             if self.interface == "socketcan":
@@ -89,6 +91,9 @@ class WheelReader:
                                   "can_mask": 0x1FFFFFFF if self.codec.is_extended else 0x7FF,
                                   "extended": self.codec.is_extended}])
         except Exception as exc:  # python-can raises many types (CanError, OSError, ...)
+            if bus is not None:  # opened, then the filter failed: do not leak the bus
+                with contextlib.suppress(Exception):
+                    bus.shutdown()
             self._next_try = now + self._backoff
             self._backoff = min(self._backoff * 2, self.backoff_max_s)
             log.debug("open %s %s failed: %s", self.interface, self.channel, exc)

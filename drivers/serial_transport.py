@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
+import termios
 import time
 from collections.abc import Callable, Iterator
 from threading import Event
@@ -70,10 +71,14 @@ class SerialLink:
         now = time.monotonic()
         if now < self._next_try:
             return False
+        ser = None
         try:
             ser = serial.Serial(self.port, self.baudrate, timeout=0, exclusive=self.exclusive)
             ser.reset_input_buffer()  # bytes queued while nobody listened are stale
-        except (OSError, serial.SerialException, ValueError) as exc:
+        except (OSError, serial.SerialException, ValueError, termios.error) as exc:
+            if ser is not None:  # vanished between open and flush: release the exclusive lock
+                with contextlib.suppress(OSError, serial.SerialException, termios.error):
+                    ser.close()
             self._next_try = now + self._backoff
             self._backoff = min(self._backoff * 2, self.backoff_max_s)
             log.debug("open %s failed: %s", self.port, exc)

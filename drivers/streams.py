@@ -7,13 +7,10 @@ cumulative at 100 Hz, all in vehicle FRD.
 
 from __future__ import annotations
 
-import logging
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-
-log = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
 
@@ -53,13 +50,9 @@ def synthetic(duration_s: float = 60.0, seed: int = 0, *, wheel_radius_m: float 
 
 
 def from_simulator(scenario: str = "ntu-loop", seed: int = 0) -> Streams:
-    """The truck simulator's streams (``fusion.sim``); falls back to ``synthetic`` when the
-    simulator module is not available."""
-    try:
-        from fusion.sim import simulate
-    except ImportError as exc:
-        log.warning("fusion.sim unavailable (%s): using a synthetic stream", exc)
-        return synthetic(seed=seed)
+    """The truck simulator's streams (``fusion.sim``)."""
+    from fusion.sim import simulate
+
     run = simulate(scenario, seed)
     ds = run.dataset
     return Streams(np.asarray(ds.imu), np.asarray(ds.yaw_gyro), np.asarray(run.wheel_ticks),

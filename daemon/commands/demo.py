@@ -103,4 +103,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"  {label:<30} {values[key]:12.4f}")
     print(f"figures: {args.out / 'trajectory.png'}, {args.out / 'errors.png'}; "
           f"recording: {bench.recordings}")
+    if rc != 0:
+        print(f"aided-ins demo: the daemon exited with status {rc}; see {bench.daemon_log}",
+              file=sys.stderr)
+        return 70
     return 0
