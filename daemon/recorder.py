@@ -184,6 +184,12 @@ class Recorder:
             if writer is not None:
                 writer.abandon()
             self._drain()
+        except Exception as exc:  # any writer failure must stop recording, not navigation
+            self.error = f"recording stopped: {type(exc).__name__}: {exc}"
+            log.exception("%s", self.error)
+            if writer is not None:
+                writer.abandon()
+            self._drain()
 
     def _drain(self) -> None:
         # Keep the producers from blocking on a full queue while nobody writes.
