@@ -37,6 +37,7 @@ from drivers.layout import (
     checksum_ok_rows,
     crc32_mpeg2_rows,
     get_layout,
+    xor8,
 )
 
 
@@ -135,6 +136,10 @@ class FrameCodec:
         last_start = n - length
         if last_start < 0:
             return ImuBlock.empty()
+        if n == length and s.in_step and s.last is not None:
+            block = self._next_in_step()
+            if block is not None:
+                return block
         arr = np.frombuffer(bytes(s.buf), dtype=np.uint8)
         mask = arr[: last_start + 1] == self._sync[0]
         for k in range(1, len(self._sync)):
@@ -156,6 +161,29 @@ class FrameCodec:
         for k, e in chosen:
             sel[k: e + 1] = True
         return self._block(recs[sel])
+
+    def _next_in_step(self) -> ImuBlock | None:
+        """The common case at the device's own pace: the buffer holds exactly the next frame.
+
+        Decided in plain Python (the array path costs ~100 µs for one frame); None when any
+        check fails, and the general path then decides, so the result is the same either way.
+        """
+        s, lay = self._s, self.layout
+        buf = s.buf
+        if lay.checksum != "xor8" or not buf.startswith(lay.sync):
+            return None
+        co = lay.checksum_offset
+        if xor8(bytes(buf[:co])) != buf[co]:
+            return None
+        recs = np.frombuffer(bytes(buf), dtype=self._dtype)
+        counter = int(recs["counter"][0])
+        assert s.last is not None
+        if (counter - s.last) % lay.counter_modulus != 1:
+            return None
+        self.stats.frames += 1
+        s.last = counter
+        buf.clear()
+        return self._block(recs)
 
     def _walk(self, pos: NDArray[np.int64], cnt: NDArray[np.int64], failed: NDArray[np.int64],
               n: int) -> tuple[int, list[tuple[int, int]]]:

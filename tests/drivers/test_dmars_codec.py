@@ -272,3 +272,24 @@ def test_damage_costs_only_the_frames_it_touches(n: int, seed: int, data: st.Dat
     # byte after a checksum byte that happens to be 0x7E)
     original = {r.counter: r for r in decode_all(stream)[0]}
     assert all(r == original[r.counter] for r in out)
+
+
+def test_frame_at_a_time_equals_whole_stream_through_faults() -> None:
+    # One frame per feed takes the in-step fast path; the whole stream takes the array path.
+    # A corrupted frame, a counter gap and a stray byte in between must not make them differ.
+    enc = FrameCodec("dmars-19")
+    counters = [*range(10, 30), *range(35, 60)]  # a gap of 5
+    frames = [enc.encode(c, 0xC0, (0.01 * c, -0.02, 0.03), (0.1, 0.2, 9.8)) for c in counters]
+    bad = bytearray(frames[7])
+    bad[9] ^= 0x40  # checksum failure
+    frames[7] = bytes(bad)
+    frames[30] = b"\x7e" + frames[30]  # a stray sync byte before a frame
+    whole, split = FrameCodec("dmars-19"), FrameCodec("dmars-19")
+    a = whole.feed(b"".join(frames))
+    b = [r for f in frames for r in split.feed(f)]
+    assert a == b
+    assert whole.stats == split.stats
+    assert len(a) == len(counters) - 1
+    # failures: the corrupted frame and the misaligned frame at the stray byte; gaps: the
+    # frame lost to corruption and the deliberate jump
+    assert split.stats.checksum_failures == 2 and split.stats.counter_gaps == 2
