@@ -17,10 +17,6 @@ from types import ModuleType
 
 from daemon import commands
 
-EX_USAGE = 64
-EX_DATAERR = 65
-EX_CONFIG = 78
-
 
 def _command_modules() -> list[ModuleType]:
     found = pkgutil.iter_modules(commands.__path__)

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from daemon.config import Config, config_from_dict
+from daemon.exit_codes import EX_CANTCREAT, EX_DATAERR
 from daemon.mcap_read import read_recording
 from daemon.navcore import NavCore, make_core
 from daemon.pose_json import encode_pose
@@ -143,7 +144,7 @@ def run_replay_command(inputs: Sequence[Path], out: Path, quiet: bool = False) -
         result = replay_recording(inputs)
     except (RecordingError, OSError, ValueError) as exc:
         print(f"aided-ins replay: {exc}", file=sys.stderr)
-        return 65
+        return EX_DATAERR
     rows = np.asarray([estimate_row(e) for e in result.estimates],
                       dtype=np.float64).reshape(-1, len(POSES_COLUMNS))
     try:
@@ -151,7 +152,7 @@ def run_replay_command(inputs: Sequence[Path], out: Path, quiet: bool = False) -
         write_csv(out / "poses.csv", POSES_COLUMNS, rows)
     except OSError as exc:
         print(f"aided-ins replay: cannot write {out}: {exc}", file=sys.stderr)
-        return 73
+        return EX_CANTCREAT
     torn = "" if result.complete else " (recording cut short: compared up to its end)"
     if result.identical:
         print(f"{out / 'poses.csv'}: {len(result.poses)} poses from {result.samples} samples, "
@@ -161,4 +162,4 @@ def run_replay_command(inputs: Sequence[Path], out: Path, quiet: bool = False) -
     code = "" if result.same_code else " (the fusion code differs from the recording's)"
     print(f"aided-ins replay: {len(result.poses)} replayed vs {len(result.recorded)} published "
           f"poses; first difference at pose {i}{torn}{code}", file=sys.stderr)
-    return 65
+    return EX_DATAERR

@@ -47,7 +47,6 @@ from fusion.measurements import Estimate, NavState, WheelSample, YawGyroSample
 
 log = logging.getLogger(__name__)
 
-EX_UNAVAILABLE = 69
 
 
 class DeviceConfigError(ValueError):

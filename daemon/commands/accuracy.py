@@ -6,6 +6,8 @@ import argparse
 import json
 import sys
 
+from daemon.exit_codes import EX_USAGE
+
 NAME = "accuracy"
 HELP = "simulate several seeds and print the accuracy of each filter configuration"
 
@@ -42,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     if args.scenario not in SCENARIOS or args.seeds < 1:
         print(f"aided-ins accuracy: need a scenario of {SCENARIOS} and --seeds >= 1",
               file=sys.stderr)
-        return 64
+        return EX_USAGE
     results: dict[str, list[dict[str, float]]] = {label: [] for label, *_ in CONFIGS}
     progress = Progress("accuracy", float(args.seeds * len(CONFIGS)), enabled=not args.quiet)
     done = 0

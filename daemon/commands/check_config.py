@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from daemon.exit_codes import EX_CONFIG
+
 NAME = "check-config"
 HELP = "validate a configuration file and report the first problem"
 
@@ -15,7 +17,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from daemon.cli import EX_CONFIG
     from daemon.config import ConfigError, load_config
 
     try:

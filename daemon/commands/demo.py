@@ -16,6 +16,8 @@ import sys
 import time
 from pathlib import Path
 
+from daemon.exit_codes import EX_DATAERR, EX_SOFTWARE, EX_USAGE
+
 NAME = "demo"
 HELP = "run the bench: simulated truck -> fake devices -> daemon -> zenoh -> accuracy vs truth"
 
@@ -46,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
 
     if not (args.speed > 0 and math.isfinite(args.speed)):
         print("aided-ins demo: --speed must be a positive number", file=sys.stderr)
-        return 64
+        return EX_USAGE
     work = args.out / "bench"
     opts = BenchOptions(scenario=args.scenario, seed=args.seed, speed=args.speed,
                         duration_s=args.duration, pose_rate_hz=args.pose_rate, mode=args.mode,
@@ -58,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
         bench.start()
     except (RuntimeError, OSError) as exc:
         print(f"aided-ins demo: {exc}", file=sys.stderr)
-        return 70
+        return EX_SOFTWARE
     progress = Progress("demo", bench.end_s, unit="s", enabled=not args.quiet)
     wall_limit = time.monotonic() + bench.end_s / args.speed + 60.0
     rc = None
@@ -93,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
         values = write_results(bench, args.out)
     except (RuntimeError, ValueError) as exc:
         print(f"aided-ins demo: no result: {exc}; see {bench.daemon_log}", file=sys.stderr)
-        return 65
+        return EX_DATAERR
     n = len(bench.poses)
     wall = bench.end_s / args.speed
     print(f"\n{n} poses received over zenoh ({n / wall:.1f}/s wall); daemon exit status {rc}")
@@ -106,5 +108,5 @@ def run(args: argparse.Namespace) -> int:
     if rc != 0:
         print(f"aided-ins demo: the daemon exited with status {rc}; see {bench.daemon_log}",
               file=sys.stderr)
-        return 70
+        return EX_SOFTWARE
     return 0

@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+from daemon.exit_codes import EX_DATAERR
+
 NAME = "evaluate"
 HELP = "compare estimated poses (poses.csv) with truth (truth.csv) and print the errors"
 
@@ -45,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
         metrics = compute_metrics(poses, truth)
     except (OSError, DatasetError, ValueError) as exc:
         print(f"aided-ins evaluate: {exc}", file=sys.stderr)
-        return 65
+        return EX_DATAERR
     values = metrics.as_dict()
     if args.json:
         print(json.dumps(values))

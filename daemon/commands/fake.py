@@ -14,10 +14,11 @@ import sys
 import threading
 from types import FrameType
 
+from daemon.exit_codes import EX_USAGE
+
 NAME = "fake"
 HELP = "run a fake DMARS-I, KVH DSP-5000 or CAN wheel node on a pseudo-terminal"
 
-EX_USAGE = 64
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

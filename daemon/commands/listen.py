@@ -15,6 +15,8 @@ import time
 from collections import deque
 from typing import Any
 
+from daemon.exit_codes import EX_UNAVAILABLE
+
 NAME = "listen"
 HELP = "print the poses and status a daemon publishes over zenoh, with their rates"
 
@@ -86,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
         session = open_session(args.mode, connect=endpoints)
     except zenoh.ZError as exc:
         print(f"aided-ins listen: cannot open zenoh session: {exc}", file=sys.stderr)
-        return 69
+        return EX_UNAVAILABLE
     subs = [
         session.declare_subscriber(f"{prefix}/pose", on_pose),
         session.declare_subscriber(f"{prefix}/status", on_status),

@@ -15,12 +15,11 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+from daemon.exit_codes import EX_CANTCREAT, EX_DATAERR, EX_USAGE
+
 NAME = "plot"
 HELP = "draw figures (PNG) from a dataset directory or a run"
 
-EX_DATAERR = 65
-EX_USAGE = 64
-EX_CANTCREAT = 73
 
 
 def _add_mcra(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:

@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+from daemon.exit_codes import EX_CANTCREAT, EX_DATAERR
+
 NAME = "replay"
 HELP = "replay a dataset directory through the fusion pipeline and write OUT/poses.csv"
 
@@ -41,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
         dataset = read_dataset(args.dataset)
     except DatasetError as exc:
         print(f"aided-ins replay: {exc}", file=sys.stderr)
-        return 65
+        return EX_DATAERR
     config = PipelineConfig.from_meta(dataset.meta, args.mode, mcra=not args.no_mcra,
                                       free=args.free)
     events = len(dataset.imu) + len(dataset.wheels) + len(dataset.yaw_gyro)
@@ -50,13 +52,13 @@ def run(args: argparse.Namespace) -> int:
         poses, pipe = replay(dataset, config, progress)
     except ValueError as exc:
         print(f"aided-ins replay: {args.dataset}: {exc}", file=sys.stderr)
-        return 65
+        return EX_DATAERR
     progress.update(float(events))
     progress.close()
     if poses.shape[0] == 0:
         print(f"aided-ins replay: {args.dataset}: no pose published (alignment never ended)",
               file=sys.stderr)
-        return 65
+        return EX_DATAERR
     try:
         args.out.mkdir(parents=True, exist_ok=True)
         write_csv(args.out / "poses.csv", POSES_COLUMNS, poses)
@@ -64,6 +66,6 @@ def run(args: argparse.Namespace) -> int:
             json.dumps(pipe.counters.as_dict(), indent=1) + "\n", encoding="utf-8")
     except OSError as exc:
         print(f"aided-ins replay: cannot write {args.out}: {exc}", file=sys.stderr)
-        return 73
+        return EX_CANTCREAT
     print(f"{args.out / 'poses.csv'}: {poses.shape[0]} poses")
     return 0

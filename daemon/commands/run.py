@@ -13,6 +13,8 @@ import sys
 from pathlib import Path
 from types import FrameType
 
+from daemon.exit_codes import EX_CONFIG, EX_UNAVAILABLE
+
 NAME = "run"
 HELP = "run the navigation daemon (readers, fusion, zenoh, recording, systemd notify)"
 
@@ -23,7 +25,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from daemon.cli import EX_CONFIG
     from daemon.config import ConfigError, default_config, load_config
 
     if args.config is not None:
@@ -41,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
 
     import zenoh
 
-    from daemon.service import EX_UNAVAILABLE, DeviceConfigError, Service
+    from daemon.service import DeviceConfigError, Service
 
     try:
         service = Service(cfg, text)

@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from daemon.exit_codes import EX_CANTCREAT, EX_USAGE
+
 NAME = "simulate"
 HELP = "simulate a truck run (ground truth and sensor data with errors) into a dataset directory"
 
@@ -34,11 +36,11 @@ def run(args: argparse.Namespace) -> int:
     if args.scenario not in SCENARIOS:
         print(f"aided-ins simulate: unknown scenario {args.scenario!r}; choose one of "
               f"{', '.join(SCENARIOS)}", file=sys.stderr)
-        return 64
+        return EX_USAGE
     if args.duration is not None and (args.scenario != "stationary" or args.duration <= 0):
         print("aided-ins simulate: --duration needs --scenario stationary and a positive value",
               file=sys.stderr)
-        return 64
+        return EX_USAGE
     progress = Progress(f"simulate {args.scenario}", 100.0, unit="%", enabled=not args.quiet)
     errors = SensorErrors.none() if args.clean else None
     sim = simulate(args.scenario, seed=args.seed, errors=errors, duration_s=args.duration,
@@ -48,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         progress.close()
         print(f"aided-ins simulate: cannot write {args.out}: {exc.strerror}", file=sys.stderr)
-        return 73  # EX_CANTCREAT
+        return EX_CANTCREAT
     progress.update(100.0, "written")
     progress.close()
     ds = sim.dataset
