@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import replace
 
 import numpy as np
@@ -68,23 +69,30 @@ def test_aided_modes_bound_the_error(short: Dataset, mode: str) -> None:
     assert (np.diff(poses[:, 0]) > 0).all()
 
 
-def _stream(ds: Dataset, config: PipelineConfig) -> np.ndarray:
-    """Feed a dataset through the streaming API in time order."""
-    pipe = Pipeline(config)
+def _imu_rows(pipe: Pipeline, ds: Dataset) -> Iterator[list[float]]:
+    """Push the aiding samples of ``ds`` in time order (KVH, then wheels, then IMU at equal
+    times) and yield each IMU row at its place, for the caller to push."""
     events: list[tuple[float, int, list[float]]] = []
     for kind, arr in ((0, ds.yaw_gyro), (1, ds.wheels), (2, ds.imu)):
         events.extend((r[0], kind, r) for r in arr.tolist())
     events.sort(key=lambda e: (e[0], e[1]))
-    rows = []
     for _, kind, r in events:
         if kind == 0:
             pipe.push_yaw_gyro(YawGyroSample(r[0], r[1]))
         elif kind == 1:
             pipe.push_wheels(WheelSample(r[0], r[1], r[2]))
         else:
-            est = pipe.push_imu(ImuSample(*r))
-            if est is not None:
-                rows.append(estimate_row(est))
+            yield r
+
+
+def _stream(ds: Dataset, config: PipelineConfig) -> np.ndarray:
+    """Feed a dataset through the streaming API in time order."""
+    pipe = Pipeline(config)
+    rows = []
+    for r in _imu_rows(pipe, ds):
+        est = pipe.push_imu(ImuSample(*r))
+        if est is not None:
+            rows.append(estimate_row(est))
     return np.array(rows)
 
 
@@ -108,22 +116,14 @@ def test_output_predictor_agrees_with_the_delayed_filter(short: Dataset, mcra: b
     pipe = Pipeline(cfg)
     published: dict[int, tuple[float, ...]] = {}
     filtered: dict[int, tuple[float, ...]] = {}
-    events = sorted([(r[0], 2, r) for r in ds.imu.tolist()]
-                    + [(r[0], 1, r) for r in ds.wheels.tolist()]
-                    + [(r[0], 0, r) for r in ds.yaw_gyro.tolist()], key=lambda e: (e[0], e[1]))
-    for _, kind, r in events:
-        if kind == 0:
-            pipe.push_yaw_gyro(YawGyroSample(r[0], r[1]))
-        elif kind == 1:
-            pipe.push_wheels(WheelSample(r[0], r[1], r[2]))
-        else:
-            j_before = pipe._j
-            est = pipe.push_imu(ImuSample(*r))
-            if est is not None:
-                published[pipe._k] = (est.vn, est.ve, est.vd, est.yaw_rad)
-            if pipe.nav is not None and pipe._j != j_before:
-                nav = pipe.nav
-                filtered[pipe._j] = (nav.vn, nav.ve, nav.vd, nav.euler()[2])
+    for r in _imu_rows(pipe, ds):
+        j_before = pipe._j
+        est = pipe.push_imu(ImuSample(*r))
+        if est is not None:
+            published[pipe._k] = (est.vn, est.ve, est.vd, est.yaw_rad)
+        if pipe.nav is not None and pipe._j != j_before:
+            nav = pipe.nav
+            filtered[pipe._j] = (nav.vn, nav.ve, nav.vd, nav.euler()[2])
     common = sorted(set(published) & set(filtered))
     assert len(common) > 3000
     diff = np.array([np.subtract(published[k], filtered[k]) for k in common])
@@ -250,21 +250,14 @@ def test_set_pose_resets_the_heading_after_alignment(short: Dataset) -> None:
     assert ds.truth is not None
     truth = {round(r[0], 3): r for r in ds.truth.tolist()}
     errors = []
-    events = sorted([(r[0], 2, r) for r in ds.imu.tolist()]
-                    + [(r[0], 1, r) for r in ds.wheels.tolist()]
-                    + [(r[0], 0, r) for r in ds.yaw_gyro.tolist()], key=lambda e: (e[0], e[1]))
-    for t, kind, r in events:
-        if kind == 0:
-            pipe.push_yaw_gyro(YawGyroSample(r[0], r[1]))
-        elif kind == 1:
-            pipe.push_wheels(WheelSample(r[0], r[1], r[2]))
-        else:
-            est = pipe.push_imu(ImuSample(*r))
-            assert est is not None or t <= 60.0
-            if est is not None and abs(t - 70.0) < 1e-9:
-                pipe.set_pose(est.yaw_rad + math.radians(5.0))
-            if est is not None and t > 70.5:
-                errors.append(math.degrees(est.yaw_rad) - truth[round(t, 3)][9])
+    for r in _imu_rows(pipe, ds):
+        t = r[0]
+        est = pipe.push_imu(ImuSample(*r))
+        assert est is not None or t <= 60.0
+        if est is not None and abs(t - 70.0) < 1e-9:
+            pipe.set_pose(est.yaw_rad + math.radians(5.0))
+        if est is not None and t > 70.5:
+            errors.append(math.degrees(est.yaw_rad) - truth[round(t, 3)][9])
     # The heading follows the request and the KVH aiding keeps it there (heading itself is
     # unobservable), the wheels and KVH go on being fused.
     assert len(errors) > 1500
