@@ -21,6 +21,20 @@ NAME = "plot"
 HELP = "draw figures (PNG) from a dataset directory or a run"
 
 
+def _draw(kind: str, where: Path, out: Path, make: Callable[[], list[Path]]) -> int:
+    """Run ``make`` and print the files it wrote; bad data -> 65, unwritable ``out`` -> 73."""
+    try:
+        paths = make()
+    except ValueError as exc:
+        print(f"aided-ins plot {kind}: {where}: {exc}", file=sys.stderr)
+        return EX_DATAERR
+    except OSError as exc:
+        print(f"aided-ins plot {kind}: cannot write {out}: {exc}", file=sys.stderr)
+        return EX_CANTCREAT
+    for path in paths:
+        print(path)
+    return 0
+
 
 def _add_mcra(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
@@ -63,17 +77,8 @@ def _run_mcra(args: argparse.Namespace) -> int:
     except DatasetError as exc:
         print(f"aided-ins plot mcra: {exc}", file=sys.stderr)
         return EX_DATAERR
-    try:
-        paths = make_figures(dataset, args.out, params, args.axis)
-    except ValueError as exc:
-        print(f"aided-ins plot mcra: {args.dataset}: {exc}", file=sys.stderr)
-        return EX_DATAERR
-    except OSError as exc:
-        print(f"aided-ins plot mcra: cannot write {args.out}: {exc}", file=sys.stderr)
-        return EX_CANTCREAT
-    for path in paths:
-        print(path)
-    return 0
+    return _draw("mcra", args.dataset, args.out,
+                 lambda: make_figures(dataset, args.out, params, args.axis))
 
 
 def _add_run(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -103,20 +108,11 @@ def _run_run(args: argparse.Namespace) -> int:
     except DatasetError as exc:
         print(f"aided-ins plot run: {exc}", file=sys.stderr)
         return EX_DATAERR
-    try:
-        paths = make_figures(poses, truth, args.out, free)
-    except ValueError as exc:
-        print(f"aided-ins plot run: {exc}", file=sys.stderr)
-        return EX_DATAERR
-    except OSError as exc:
-        print(f"aided-ins plot run: cannot write {args.out}: {exc}", file=sys.stderr)
-        return EX_CANTCREAT
-    for path in paths:
-        print(path)
-    return 0
+    return _draw("run", args.run_out, args.out,
+                 lambda: make_figures(poses, truth, args.out, free))
 
 
-# One entry per kind of figure (add ``_add_run`` etc. here).
+# One entry per kind of figure.
 _KINDS: tuple[Callable[[argparse._SubParsersAction[argparse.ArgumentParser]], None], ...] = (
     _add_mcra,
     _add_run,
