@@ -66,6 +66,11 @@ def main() -> None:
         chunks = chunked(data, size)
         report(f"dmars-19 feed() -> ImuReading, {size}-B chunks",
                median_rate(n, lambda c=chunks: feed_all(FrameCodec, c)), 200, 200_000)
+    # one frame per call: what the reader sees at the device's own pace
+    small = 20_000
+    frames = chunked(data[: small * 19], 19)
+    report("dmars-19 feed() -> ImuReading, one frame per call",
+           median_rate(small, lambda: feed_all(FrameCodec, frames)), 200, None)
     chunks = chunked(data, 1 << 20)
     report("dmars-19 feed_block() -> arrays, 1 MiB chunks",
            median_rate(n, lambda: feed_all(FrameCodec, chunks, "feed_block")), 200, None)
