@@ -25,6 +25,7 @@ step; ``counter_gaps`` each accepted frame whose counter did not continue by exa
 
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -39,6 +40,15 @@ from drivers.layout import (
     get_layout,
     xor8,
 )
+
+
+def _unpacker(dtype: str) -> struct.Struct:
+    """The ``struct`` twin of a field's numpy dtype (e.g. ``'>i2'`` -> ``'>h'``)."""
+    dt = np.dtype(dtype)
+    code = {("i", 1): "b", ("u", 1): "B", ("i", 2): "h", ("u", 2): "H", ("i", 4): "i",
+            ("u", 4): "I", ("i", 8): "q", ("u", 8): "Q", ("f", 4): "f", ("f", 8): "d"}
+    order = "<" if dt.byteorder == "|" else dt.byteorder  # single bytes have no order
+    return struct.Struct(order + code[(dt.kind, dt.itemsize)])
 
 
 @dataclass(slots=True)
@@ -116,6 +126,12 @@ class FrameCodec:
         self._sync = np.frombuffer(lay.sync, dtype=np.uint8)
         self._scales_g = np.array([lay.field(n).scale for n in GYRO_FIELDS])
         self._scales_a = np.array([lay.field(n).scale for n in ACCEL_FIELDS])
+        # Per-field unpackers for the one-frame path: counter, status, gyro, accel (scaled).
+        names = ("counter", "status", *GYRO_FIELDS, *ACCEL_FIELDS)
+        self._fields = [(_unpacker(lay.field(n).dtype), lay.field(n).offset,
+                         lay.field(n).scale if n in GYRO_FIELDS + ACCEL_FIELDS else 1)
+                        for n in names]
+        self._counter, self._counter_offset = self._fields[0][:2]
         self.stats = CodecStats()
         self._s = _State()
 
@@ -123,23 +139,62 @@ class FrameCodec:
 
     def feed(self, data: bytes) -> list[ImuReading]:
         """Readings completed by ``data`` (any bytes; never raises)."""
-        return self.feed_block(data).readings()
+        frame = self._append(data)
+        if frame is not None:
+            return [self._reading(frame)]
+        return self._decode().readings()
 
     def feed_block(self, data: bytes) -> ImuBlock:
         """As ``feed`` but as arrays (for replay and throughput)."""
-        s = self._s
-        s.buf += data
+        frame = self._append(data)
+        if frame is not None:
+            return self._block(np.frombuffer(frame, dtype=self._dtype))
+        return self._decode()
+
+    def _append(self, data: bytes) -> bytes | None:
+        """Buffer ``data``; when the buffer is then exactly the next frame of a stream in step
+        (the common case at the device's own pace), take and return it.
+
+        Decided in plain Python (the array path costs ~100 µs for one frame). Any check that
+        fails leaves the buffer to the array path, which then decides the same.
+        """
+        s, lay = self._s, self.layout
+        buf = s.buf
+        buf += data
         self.stats.bytes += len(data)
+        if not (len(buf) == lay.length and s.in_step and s.last is not None
+                and lay.checksum == "xor8" and buf.startswith(lay.sync)):
+            return None
+        frame = bytes(buf)
+        co = lay.checksum_offset
+        if xor8(frame[:co]) != frame[co]:
+            return None
+        counter = self._counter.unpack_from(frame, self._counter_offset)[0]
+        if (counter - s.last) % lay.counter_modulus != 1:
+            return None
+        self.stats.frames += 1
+        s.last = counter
+        buf.clear()
+        return frame
+
+    def _reading(self, frame: bytes) -> ImuReading:
+        """One frame's reading without numpy (bit-identical to the array path: one multiply)."""
+        v = [st.unpack_from(frame, off)[0] * scale for st, off, scale in self._fields]
+        status = int(v[1])
+        valid = (status & self.layout.valid_mask) == self.layout.valid_value
+        if not valid:
+            self.stats.invalid_flags += 1
+        return ImuReading(int(v[0]), status, v[2], v[3], v[4], v[5], v[6], v[7], valid)
+
+    def _decode(self) -> ImuBlock:
+        """The general path: every candidate frame in the buffer, decided with numpy."""
+        s = self._s
         lay = self.layout
         n = len(s.buf)
         length = lay.length
         last_start = n - length
         if last_start < 0:
             return ImuBlock.empty()
-        if n == length and s.in_step and s.last is not None:
-            block = self._next_in_step()
-            if block is not None:
-                return block
         arr = np.frombuffer(bytes(s.buf), dtype=np.uint8)
         mask = arr[: last_start + 1] == self._sync[0]
         for k in range(1, len(self._sync)):
@@ -161,29 +216,6 @@ class FrameCodec:
         for k, e in chosen:
             sel[k: e + 1] = True
         return self._block(recs[sel])
-
-    def _next_in_step(self) -> ImuBlock | None:
-        """The common case at the device's own pace: the buffer holds exactly the next frame.
-
-        Decided in plain Python (the array path costs ~100 µs for one frame); None when any
-        check fails, and the general path then decides, so the result is the same either way.
-        """
-        s, lay = self._s, self.layout
-        buf = s.buf
-        if lay.checksum != "xor8" or not buf.startswith(lay.sync):
-            return None
-        co = lay.checksum_offset
-        if xor8(bytes(buf[:co])) != buf[co]:
-            return None
-        recs = np.frombuffer(bytes(buf), dtype=self._dtype)
-        counter = int(recs["counter"][0])
-        assert s.last is not None
-        if (counter - s.last) % lay.counter_modulus != 1:
-            return None
-        self.stats.frames += 1
-        s.last = counter
-        buf.clear()
-        return self._block(recs)
 
     def _walk(self, pos: NDArray[np.int64], cnt: NDArray[np.int64], failed: NDArray[np.int64],
               n: int) -> tuple[int, list[tuple[int, int]]]:

@@ -38,6 +38,7 @@ class Mounting:
     yaw_deg: float = 0.0
     matrix: NDArray[np.float64] = field(init=False, repr=False, compare=False)
     identity: bool = field(init=False, repr=False, compare=False)
+    _rows: tuple[float, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         c = _dcm(math.radians(self.roll_deg), math.radians(self.pitch_deg),
@@ -45,12 +46,21 @@ class Mounting:
         c[np.abs(c) < 1e-15] = 0.0
         object.__setattr__(self, "matrix", c)
         object.__setattr__(self, "identity", bool(np.array_equal(c, np.eye(3))))
+        object.__setattr__(self, "_rows", tuple(c.ravel().tolist()))
 
     def to_vehicle(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
         """Rows of ``v`` (..., 3) from device to vehicle axes."""
         if self.identity:
             return np.asarray(v, dtype=np.float64)
         return np.asarray(v, dtype=np.float64) @ self.matrix.T
+
+    def xyz_to_vehicle(self, x: float, y: float, z: float) -> tuple[float, float, float]:
+        """One vector from device to vehicle axes, in plain floats (a reader's one sample)."""
+        if self.identity:
+            return x, y, z
+        c = self._rows
+        return (c[0] * x + c[1] * y + c[2] * z, c[3] * x + c[4] * y + c[5] * z,
+                c[6] * x + c[7] * y + c[8] * z)
 
     def to_device(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
         """Rows of ``v`` (..., 3) from vehicle to device axes (for the fakes)."""

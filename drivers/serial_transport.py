@@ -20,12 +20,13 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
+import os
+import select
 import termios
 import time
 from collections.abc import Callable, Iterator
 from threading import Event
 
-import numpy as np
 import serial
 
 from drivers.dmars import FrameCodec
@@ -59,6 +60,8 @@ class SerialLink:
         self.on_open = on_open
         self.health = health or Health(device=port)
         self._ser: serial.Serial | None = None
+        self._poll: select.poll | None = None
+        self._fd = -1
         self._backoff = backoff_initial_s
         self._next_try = 0.0
         self._opened_before = False
@@ -84,6 +87,9 @@ class SerialLink:
             log.debug("open %s failed: %s", self.port, exc)
             return False
         self._ser = ser
+        self._fd = ser.fileno()
+        self._poll = select.poll()
+        self._poll.register(self._fd, select.POLLIN)
         self._backoff = self.backoff_initial_s
         with self.health.lock:
             self.health.connected = True
@@ -111,19 +117,19 @@ class SerialLink:
             if left <= 0:
                 return b""
             time.sleep(min(left, max(0.0, self._next_try - time.monotonic()), 0.05) or 0.005)
-        ser = self._ser
-        assert ser is not None
+        poll = self._poll
+        assert poll is not None
         try:
-            # pyserial reconfigures the port (tcsetattr) on every timeout change, so it is set
-            # only when the caller's timeout changes, not to the time left on each read.
-            if ser.timeout != timeout:
-                ser.timeout = timeout
-            data = ser.read(max(1, ser.in_waiting))
-            if data:
-                waiting = ser.in_waiting
-                if waiting:
-                    data += ser.read(waiting)
-            return bytes(data)
+            # Straight from the descriptor (pyserial opens it non-blocking): pyserial's read()
+            # costs two selects, two reads and two ioctls per frame, this one poll and one read.
+            if not poll.poll(timeout * 1e3):
+                return b""
+            data = os.read(self._fd, 65536)
+            if not data:  # readable but empty: the other end is gone
+                raise serial.SerialException("port readable but returned no data")
+            return data
+        except BlockingIOError:  # a spurious wake-up
+            return b""
         except (OSError, serial.SerialException) as exc:
             self._lost(exc)
             return b""
@@ -139,7 +145,7 @@ class SerialLink:
             return False
 
     def close(self) -> None:
-        ser, self._ser = self._ser, None
+        ser, self._ser, self._poll = self._ser, None, None
         with self.health.lock:
             self.health.connected = False
         if ser is not None:
@@ -172,25 +178,27 @@ class DmarsReader:
         host_t = _now()
         if self.raw_sink is not None:
             self.raw_sink(host_t, data)
-        block = self.codec.feed_block(data)
-        n = len(block)
-        if n == 0:
+        readings = self.codec.feed(data)
+        if not readings:
             return []
-        index, jump = self._unwrap.unwrap(block.counter)
+        # Plain Python throughout: a read at the device's pace holds one frame.
+        index, jump = self._unwrap.unwrap([r.counter for r in readings])
         if jump > 0:
-            t_old = self.clock.stamp(index[:jump], host_t)
+            t = self.clock.stamp(index[:jump], host_t)
             self.clock.reset()
-            t = np.concatenate([t_old, self.clock.stamp(index[jump:], host_t)])
+            t += self.clock.stamp(index[jump:], host_t)
         else:
             if jump == 0:
                 self.clock.reset()
             t = self.clock.stamp(index, host_t)
-        gyro = self.mounting.to_vehicle(block.gyro).T.tolist()
-        accel = self.mounting.to_vehicle(block.accel).T.tolist()
-        self.health_counters.samples(host_t, n)
-        return list(map(ImuSample, t.tolist(), accel[0], accel[1], accel[2],
-                        gyro[0], gyro[1], gyro[2], block.status.tolist(),
-                        block.counter.tolist()))
+        to_vehicle = self.mounting.xyz_to_vehicle
+        out = []
+        for ti, r in zip(t, readings, strict=True):
+            ax, ay, az = to_vehicle(r.ax, r.ay, r.az)
+            gx, gy, gz = to_vehicle(r.gx, r.gy, r.gz)
+            out.append(ImuSample(ti, ax, ay, az, gx, gy, gz, r.status, r.counter))
+        self.health_counters.samples(host_t, len(out))
+        return out
 
     def samples(self, stop: Event, timeout: float = 0.1) -> Iterator[ImuSample]:
         while not stop.is_set():
@@ -277,17 +285,17 @@ class KvhReader:
         self._last_line = mono
         n = len(readings)
         if readings[0].counter >= 0:  # dsp-binary words carry a 2-bit sequence counter
-            counters = np.array([r.counter for r in readings], dtype=np.int64)
-            steps = np.diff(counters, prepend=self._last_counter) % 4
-            steps[steps == 0] = 4
-            if self._last_counter < 0:
-                steps[0] = 1
-            index = self._index + np.cumsum(steps)
-            self._last_counter = int(counters[-1])
+            index = []
+            i, last = self._index, self._last_counter
+            for r in readings:
+                i += 1 if last < 0 else ((r.counter - last) % 4 or 4)
+                index.append(i)
+                last = r.counter
+            self._last_counter = last
         else:
-            index = np.arange(self._index + 1, self._index + n + 1, dtype=np.int64)
-        self._index = int(index[-1])
-        t = self.clock.stamp(index, host_t).tolist()
+            index = list(range(self._index + 1, self._index + n + 1))
+        self._index = index[-1]
+        t = self.clock.stamp(index, host_t)
         period = 1.0 / self.clock.rate_hz
         f = self._factor
         out = []

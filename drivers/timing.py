@@ -13,9 +13,9 @@ the least-squares slope of index against receipt time over a long window.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Sequence
 
 import numpy as np
-from numpy.typing import NDArray
 
 
 class CounterClock:
@@ -69,10 +69,14 @@ class CounterClock:
             if h >= host_t - self.window_s:
                 self._push_envelope(h, i)
 
-    def stamp(self, index: NDArray[np.int64], host_t: float) -> NDArray[np.float64]:
-        """Times of samples ``index`` (ascending) all received by ``host_t``."""
-        if index.shape[0] == 0:
-            return np.zeros(0)
+    def stamp(self, index: Sequence[int], host_t: float) -> list[float]:
+        """Times of samples ``index`` (ascending) all received by ``host_t``.
+
+        Plain Python: at a device's own pace a read holds one sample, where numpy's per-call
+        overhead would be most of a reader's CPU.
+        """
+        if not len(index):
+            return []
         last = int(index[-1])
         anchors = self._anchors
         anchors.append((host_t, last))
@@ -85,11 +89,11 @@ class CounterClock:
         env = self._envelope
         while env[0][0] < host_t - self.window_s:
             env.popleft()
-        offset = env[0][1]
-        t = offset + index.astype(np.float64) / self.rate_hz - self.latency_s
+        offset, rate, latency = env[0][1], self.rate_hz, self.latency_s
+        floor = self._last_t
         # never earlier than what was already published: time stamps are monotonic per device
-        t = np.maximum(t, self._last_t)
-        self._last_t = float(t[-1])
+        t = [max(offset + i / rate - latency, floor) for i in index]
+        self._last_t = t[-1]
         return t
 
 
@@ -109,20 +113,22 @@ class Unwrapper:
     def reset(self) -> None:
         self._prev = None
 
-    def unwrap(self, counters: NDArray[np.int64]) -> tuple[NDArray[np.int64], int]:
+    def unwrap(self, counters: Sequence[int]) -> tuple[list[int], int]:
         """(index per counter, position of the last discontinuity in this batch or -1)."""
-        n = counters.shape[0]
-        if n == 0:
-            return np.zeros(0, np.int64), -1
-        c = counters.astype(np.int64)
-        prev = self._prev if self._prev is not None else int(c[0]) - 1
-        steps = np.diff(c, prepend=prev) % self.modulus
-        bad = (steps == 0) | (steps > self.max_step)
-        if self._prev is None:
-            bad[0] = True
-        steps[bad] = 1
-        index = self._index + np.cumsum(steps)
-        self._index = int(index[-1])
-        self._prev = int(c[-1])
-        hits = np.flatnonzero(bad)
-        return index, int(hits[-1]) if hits.size else -1
+        mod, max_step = self.modulus, self.max_step
+        prev = self._prev
+        i = self._index
+        jump = -1
+        out = []
+        for k, c in enumerate(counters):
+            c = int(c)
+            step = (c - prev) % mod if prev is not None else 0
+            if step == 0 or step > max_step:
+                step = 1
+                jump = k
+            i += step
+            out.append(i)
+            prev = c
+        self._index = i
+        self._prev = prev
+        return out, jump

@@ -39,6 +39,13 @@ def test_zyx_order_and_inverse() -> None:
                                [0, 0, -1], atol=1e-12)
 
 
+def test_one_vector_path_agrees_with_the_array_path() -> None:
+    r = np.random.default_rng(1).normal(size=(20, 3))
+    for m in (Mounting(), Mounting(10, -20, 30), Mounting(roll_deg=180)):
+        one = [m.xyz_to_vehicle(*v) for v in r.tolist()]
+        np.testing.assert_allclose(one, m.to_vehicle(r), rtol=0, atol=1e-15)
+
+
 def test_tilted_single_axis_rejected() -> None:
     with pytest.raises(ValueError):
         Mounting(roll_deg=80).check_single_axis()
@@ -57,7 +64,7 @@ def test_counter_clock_removes_jitter() -> None:
         idx = np.arange(i, i + k)
         true_t = t0 + idx / rate
         host = true_t[-1] + 0.002 + rng.exponential(0.004)  # always later, jittery
-        got = clock.stamp(idx.astype(np.int64), host)
+        got = np.array(clock.stamp(idx.tolist(), host))
         if i > 600:
             errors.extend(got - true_t)
             naive.extend(host - true_t)
@@ -75,17 +82,19 @@ def test_counter_clock_learns_a_nominal_rate() -> None:
     last = None
     for i in range(1, 1500):
         host = 50.0 + i / true_rate + rng.exponential(0.002)
-        last = clock.stamp(np.array([i], np.int64), host)
+        last = clock.stamp([i], host)
     assert clock.rate_hz == pytest.approx(true_rate, rel=2e-3)
     assert last is not None and abs(last[0] - (50.0 + 1499 / true_rate)) < 3e-3
 
 
 def test_unwrapper_flags_jumps() -> None:
     u = Unwrapper(16, 8)
-    idx, jump = u.unwrap(np.array([14, 15, 0, 1], np.int64))
-    assert idx.tolist() == [1, 2, 3, 4] and jump == 0  # the very first sample starts an epoch
-    idx, jump = u.unwrap(np.array([2, 12, 13], np.int64))
-    assert idx.tolist() == [5, 6, 7] and jump == 1
+    idx, jump = u.unwrap([14, 15, 0, 1])
+    assert idx == [1, 2, 3, 4] and jump == 0  # the very first sample starts an epoch
+    idx, jump = u.unwrap([2, 12, 13])
+    assert idx == [5, 6, 7] and jump == 1
+    idx, jump = u.unwrap([13])  # a zero step is a discontinuity too
+    assert idx == [8] and jump == 0
 
 
 def test_rate_meter() -> None:
