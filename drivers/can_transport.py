@@ -17,15 +17,16 @@ the counter steps over the learnt rate. A sample whose delta chain is broken has
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import math
+import os
+import select
 import time
 from collections.abc import Iterator
 from pathlib import Path
 from threading import Event
 from typing import Any
-
-import numpy as np
 
 from drivers.health import Health, HealthSnapshot
 from drivers.timing import CounterClock, Unwrapper
@@ -35,6 +36,7 @@ from fusion.measurements import WheelSample
 log = logging.getLogger(__name__)
 
 CAN_ERR_BUSOFF = 0x40  # SocketCAN error-class bit in an error frame's identifier
+_SLCAN_MAX_LINE = 256  # the longest SLCAN line (CAN FD, 64 bytes) is 139 characters
 
 
 class WheelReader:
@@ -82,7 +84,10 @@ class WheelReader:
             kwargs["bitrate"] = self.bitrate
         bus = None
         try:
-            bus = can.Bus(interface=self.interface, channel=self.channel, **kwargs)
+            if self.interface == "slcan":
+                bus = _chunked_slcan_bus()(channel=self.channel, **kwargs)
+            else:
+                bus = can.Bus(interface=self.interface, channel=self.channel, **kwargs)
             if self.interface == "socketcan":
                 # kernel-side: other traffic never wakes the reader; error frames pass by the
                 # separate error filter. Elsewhere python-can filters in software and would
@@ -182,20 +187,19 @@ class WheelReader:
                 hosts.append(host_t)
         if not readings:
             return []
-        counters = np.array([r.counter for r in readings], dtype=np.int64)
-        index, jump = self._unwrap.unwrap(counters)
+        index, jump = self._unwrap.unwrap([r.counter for r in readings])
         host_last = hosts[-1]
         if jump > 0:
-            t_old = self.clock.stamp(index[:jump], host_last)
+            t = self.clock.stamp(index[:jump], host_last)
             self.clock.reset()
-            t = np.concatenate([t_old, self.clock.stamp(index[jump:], host_last)])
+            t += self.clock.stamp(index[jump:], host_last)
         else:
             if jump == 0:
                 self.clock.reset()
             t = self.clock.stamp(index, host_last)
         k = 2.0 * math.pi * self.clock.rate_hz / self.ticks_per_rev
         out = []
-        for ti, r in zip(t.tolist(), readings, strict=True):
+        for ti, r in zip(t, readings, strict=True):
             if r.valid:
                 out.append(WheelSample(ti, r.left_delta * k, r.right_delta * k, True))
             else:
@@ -209,3 +213,46 @@ class WheelReader:
 
     def health(self) -> HealthSnapshot:
         return self.health_counters.snapshot(self.codec.stats, time.monotonic_ns() / 1e9)
+
+
+@functools.cache
+def _chunked_slcan_bus() -> type:
+    """python-can's ``slcan`` bus reading what the port holds per call.
+
+    python-can reads an SLCAN adapter one byte per ``read(1)`` — a select and a read system
+    call per byte, ~25 per frame, most of the wheel reader's CPU. This reads the pending bytes
+    in one call and hands python-can one line at a time from them; parsing stays python-can's.
+    Ports without a file descriptor (pyserial URLs) keep python-can's own reading.
+    """
+    from can import CanOperationError
+    from can.interfaces.slcan import slcanBus
+
+    class ChunkedSlcanBus(slcanBus):
+        def _read(self, timeout: float | None) -> str | None:
+            fd = getattr(self.serialPortOrig, "fd", None)
+            if fd is None:
+                return super()._read(timeout)
+            buf: bytearray = self._buffer
+            deadline = None if timeout is None else time.monotonic() + timeout
+            while True:
+                ends = [i for i in (buf.find(b"\r"), buf.find(b"\a")) if i >= 0]
+                if ends:
+                    end = min(ends) + 1
+                    line = bytes(buf[:end])
+                    del buf[:end]
+                    return line.decode()  # a damaged line raises ValueError, as python-can's
+                if len(buf) > _SLCAN_MAX_LINE:
+                    buf.clear()
+                    raise ValueError("SLCAN line without terminator")
+                left = None if deadline is None else max(0.0, deadline - time.monotonic())
+                if not select.select([fd], [], [], left)[0]:
+                    return None
+                try:
+                    data = os.read(fd, 4096)
+                except BlockingIOError:
+                    continue
+                if not data:
+                    raise CanOperationError("SLCAN port readable but returned no data")
+                buf += data
+
+    return ChunkedSlcanBus

@@ -348,3 +348,42 @@ def test_kvh_stamps_stay_on_the_line_grid_when_lines_are_damaged(
     steps = np.rint(dt / 0.01)
     assert steps.max() >= 2  # lines were lost ...
     assert np.percentile(np.abs(dt - steps * 0.01), 90) < 1e-3  # ... and the grid held
+
+
+def test_chunked_slcan_reads_lines_cut_anywhere(streams: Streams) -> None:
+    """The wheel reader's SLCAN bus: frames cut across reads, OK/error replies between them, and
+    an unterminated run of garbage (a ValueError, as python-can's own parser raises for a
+    damaged line) give exactly the frames that were sent."""
+    import tty
+
+    from drivers.can_transport import _chunked_slcan_bus
+
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    frames = list(FakeWheels(streams.ticks).frames(0, 40))
+    lines = [b"t%03X%d%s\r" % (fid, len(data), data.hex().upper().encode())
+             for fid, data in frames]
+    text = b"\r\a".join(lines[:20]) + b"x" * 300 + b"\r" + b"".join(lines[20:])
+    bus = _chunked_slcan_bus()(channel=os.ttyname(slave), sleep_after_open=0)
+    try:
+        os.read(master, 4096)  # the host's open commands
+        rng = np.random.default_rng(4)
+        cuts = np.sort(rng.choice(np.arange(1, len(text)), 60, replace=False)).tolist()
+        msgs, damaged = [], 0
+        for a, b in itertools.pairwise([0, *cuts, len(text)]):
+            os.write(master, text[a:b])
+            while True:
+                try:
+                    m = bus.recv(0.02)
+                except ValueError:
+                    damaged += 1
+                    continue
+                if m is None:
+                    break
+                msgs.append((m.arbitration_id, bytes(m.data)))
+    finally:
+        bus.shutdown()
+        os.close(master)
+        os.close(slave)
+    assert damaged >= 1
+    assert msgs == frames
