@@ -1,7 +1,9 @@
 """Recording to MCAP: raw device bytes, CAN frames, the fused samples, the published poses.
 
-One writer thread owns the file; the fusion thread only puts records on a bounded queue, so a
-slow card or a full disk never holds up navigation. Files go to the configured directory as
+One writer thread owns the file; the other threads only append records to a bounded queue, so
+a slow card or a full disk never holds up navigation. The writer wakes every ``write_period_s``
+(0.1 s) and writes what has queued: one wake-up per period instead of one per record (hundreds
+a second, each costing more CPU than the record). Files go to the configured directory as
 ``aided-ins-<UTC start>-<n>.mcap`` and are rotated at the configured size. The writer flushes
 (completes the current chunk and writes it) at least every ``flush_interval_s``, so a crash
 loses at most that much. Any OSError (ENOSPC above all) stops recording, says why in
@@ -28,11 +30,10 @@ import contextlib
 import errno
 import json
 import logging
-import queue
 import struct
 import threading
 import time
-import typing
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -63,9 +64,6 @@ _POSE_SCHEMA = {
 }
 _OBJECT_SCHEMA = {"type": "object"}
 
-_STOP = object()
-
-
 def can_record(arbitration_id: int, data: bytes, is_extended: bool = False,
                is_remote: bool = False, is_error: bool = False) -> bytes:
     flags = (1 if is_extended else 0) | (2 if is_remote else 0) | (4 if is_error else 0)
@@ -91,7 +89,8 @@ class Recorder:
     def __init__(self, directory: Path, max_file_bytes: int, flush_interval_s: float = 1.0,
                  metadata: dict[str, str] | None = None, prefix: str = "truck/nav",
                  queue_size: int = 100_000,
-                 opener: Callable[[Path], BinaryIO] | None = None) -> None:
+                 opener: Callable[[Path], BinaryIO] | None = None,
+                 write_period_s: float = 0.1) -> None:
         self.directory = Path(directory)
         self.max_file_bytes = max_file_bytes
         self.flush_interval_s = flush_interval_s
@@ -101,7 +100,11 @@ class Recorder:
         self.error: str | None = None
         self.paths: list[Path] = []
         self._opener = opener or (lambda p: p.open("wb"))
-        self._queue: queue.Queue[object] = queue.Queue(maxsize=queue_size)
+        self.write_period_s = min(write_period_s, flush_interval_s)
+        # deque append/popleft are atomic: producers never wait for the writer.
+        self._queue: deque[tuple[str, int, bytes]] = deque()
+        self._queue_size = queue_size
+        self._closing = threading.Event()
         # One UTC offset per recording: log_time stays monotonic, and readable as wall time.
         self._utc_offset_ns = time.time_ns() - time.monotonic_ns()
         self._stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
@@ -112,10 +115,10 @@ class Recorder:
     def _put(self, topic: str, t_ns: int, data: bytes) -> None:
         if self.error is not None:
             return
-        try:
-            self._queue.put_nowait((topic, t_ns, data))
-        except queue.Full:
+        if len(self._queue) >= self._queue_size:
             self.stats.dropped += 1
+        else:
+            self._queue.append((topic, t_ns, data))
 
     def raw(self, device: str, t_ns: int, data: bytes) -> None:
         self._put(f"/raw/{device}", t_ns, bytes(data))
@@ -141,28 +144,23 @@ class Recorder:
 
     def close(self, timeout: float = 5.0) -> None:
         """Write what is queued, finish the file (summary and footer) and stop the thread."""
+        self._closing.set()
+        self._thread.join(timeout)
         if self._thread.is_alive():
-            try:
-                self._queue.put(_STOP, timeout=timeout)
-            except queue.Full:
-                log.warning("recorder queue full at close; the last records are lost")
-            self._thread.join(timeout)
+            log.warning("recorder did not finish within %.1f s; the last records are lost",
+                        timeout)
 
     # ---- writer thread ---------------------------------------------------------------------
     def _run(self) -> None:
         log.debug("recorder: thread %d", threading.get_native_id())
         writer: _File | None = None
         last_flush = time.monotonic()
+        items = self._queue
         try:
             while True:
-                try:
-                    item = self._queue.get(timeout=self.flush_interval_s / 2)
-                except queue.Empty:
-                    item = None
-                if item is _STOP:
-                    break
-                if item is not None and self.error is None:
-                    topic, t_ns, data = typing.cast(tuple[str, int, bytes], item)
+                closing = self._closing.wait(self.write_period_s)
+                while items:
+                    topic, t_ns, data = items.popleft()
                     if writer is None:
                         writer = self._open(len(self.paths))
                     writer.add(topic, t_ns, t_ns + self._utc_offset_ns, data)
@@ -170,6 +168,8 @@ class Recorder:
                     if writer.size() >= self.max_file_bytes:
                         self.stats.bytes_written += writer.finish()
                         writer = None
+                if closing:
+                    break
                 now = time.monotonic()
                 if writer is not None and now - last_flush >= self.flush_interval_s:
                     writer.flush()
@@ -179,39 +179,30 @@ class Recorder:
                 writer = None
         except OSError as exc:
             what = "disk full" if exc.errno == errno.ENOSPC else f"write failed ({exc.strerror})"
-            self.error = f"recording stopped: {what}"
+            self._stopped(f"recording stopped: {what}", writer)
             log.error("%s: %s", self.error, exc)
-            if writer is not None:
-                writer.abandon()
-            self._drain()
         except Exception as exc:  # any writer failure must stop recording, not navigation
-            self.error = f"recording stopped: {type(exc).__name__}: {exc}"
+            self._stopped(f"recording stopped: {type(exc).__name__}: {exc}", writer)
             log.exception("%s", self.error)
-            if writer is not None:
-                writer.abandon()
-            self._drain()
 
-    def _drain(self) -> None:
-        # Keep the producers from blocking on a full queue while nobody writes.
-        while True:
-            try:
-                item = self._queue.get(timeout=0.5)
-            except queue.Empty:
-                continue
-            if item is _STOP:
-                return
+    def _stopped(self, error: str, writer: _File | None) -> None:
+        self.error = error  # producers drop their records from now on
+        if writer is not None:
+            writer.abandon()
+        self._queue.clear()
 
     def _open(self, index: int) -> _File:
         self.directory.mkdir(parents=True, exist_ok=True)
         path = self.directory / f"aided-ins-{self._stamp}-{index:03d}.mcap"
-        self.paths.append(path)
-        self.stats.files += 1
-        log.info("recording to %s", path)
         meta = {**self.metadata, "utc_offset_ns": str(self._utc_offset_ns),
                 "file_index": str(index)}
         # Chunks well below the rotation size, so files end close to it.
         chunk = max(4096, min(256 * 1024, self.max_file_bytes // 8))
-        return _File(self._opener(path), meta, self.prefix, chunk)
+        file = _File(self._opener(path), meta, self.prefix, chunk)
+        self.paths.append(path)  # listed once it exists, for readers in other threads
+        self.stats.files += 1
+        log.info("recording to %s", path)
+        return file
 
 
 class _File:
