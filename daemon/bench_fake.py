@@ -92,7 +92,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if stop.is_set():
         link.close()
         return 0
-    runner.start()
+    runner.start(at=first_due)
     print(f"bench fake {args.device} on {args.link} from sample {i0}", file=sys.stderr,
           flush=True)
     # At the end of the stream the device stays attached and silent until stopped.

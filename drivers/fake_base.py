@@ -112,10 +112,14 @@ class PacedRunner:
         self._stall_until = 0.0
         self._vanish_request: float | None = None
         self._absent_until = 0.0
+        self._start_at: float | None = None
 
     # -- control (any thread) -----------------------------------------------------------------
 
-    def start(self) -> PacedRunner:
+    def start(self, at: float | None = None) -> PacedRunner:
+        """Begin; the first sample is due at host monotonic ``at`` (default: now), so processes
+        sharing one schedule write on it however late their threads get going."""
+        self._start_at = at
         self.link.open()
         self._thread = threading.Thread(target=self._run, name="fake-device", daemon=True)
         self._thread.start()
@@ -151,10 +155,15 @@ class PacedRunner:
                                             side="right"))
         return i if self.loop else min(i, n)
 
+    def _due_time(self, i: int) -> float:
+        """Device time (s from the start) at which sample ``i`` is due (inverse of _due)."""
+        loops, j = divmod(i, self._rel.shape[0])
+        return loops * self._pass_s + float(self._rel[j])
+
     def _run(self) -> None:
         f = self.faults
-        start = time.monotonic()
-        last = start
+        start = self._start_at if self._start_at is not None else time.monotonic()
+        last = time.monotonic()
         next_stall = start + f.stall_every_s if f.stall_every_s > 0 else float("inf")
         next_vanish = start + f.vanish_every_s if f.vanish_every_s > 0 else float("inf")
         n = self._rel.shape[0]
@@ -189,4 +198,10 @@ class PacedRunner:
             last = now
             if not self.loop and self.sent >= n:
                 self.done.set()
-            self._stop.wait(self.tick_s)
+            # Sleep until the next sample is due (so it is written on time, and a 200 Hz device
+            # costs 200 wake-ups a second), but at most a tick, to answer the host.
+            wait = self.tick_s
+            if self.loop or self.sent < n:
+                due_at = start + self._due_time(self.sent) / self.speed
+                wait = min(wait, max(0.0, due_at - time.monotonic()))
+            self._stop.wait(wait)
