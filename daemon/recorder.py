@@ -41,6 +41,8 @@ from typing import BinaryIO
 
 from mcap.writer import CompressionType, Writer
 
+from daemon.thread_names import name_this_thread
+
 log = logging.getLogger(__name__)
 
 RAW_ENCODING = "aided-ins.raw"
@@ -152,6 +154,7 @@ class Recorder:
 
     # ---- writer thread ---------------------------------------------------------------------
     def _run(self) -> None:
+        name_this_thread("recorder")
         log.debug("recorder: thread %d", threading.get_native_id())
         writer: _File | None = None
         last_flush = time.monotonic()

@@ -8,8 +8,8 @@ resident memory at the start, the end and the peak (sampled every 5 s).
 
     .venv/bin/python tests/benchmarks/bench_latency.py [--minutes 10] [--runs 1]
 
-The due time is when the fake was scheduled to write the sample; the fake writes on a 0.5 ms
-tick, so up to half a millisecond of pacing lateness is inside the figure.
+The due time is when the fake was scheduled to write the sample; the fake sleeps until then
+(``drivers.fake_base``), so its own wake-up lateness (~0.1 ms) is inside the figure.
 """
 
 from __future__ import annotations
@@ -36,6 +36,19 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / TICKS  # utime, stime
 
 
+def _thread_cpu_s(pid: int) -> dict[str, float]:
+    """CPU seconds per thread name (the daemon names its threads; zenoh's are many of one)."""
+    out: dict[str, float] = {}
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            name = (task / "comm").read_text().strip()
+            fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:  # the thread ended meanwhile
+            continue
+        out[name] = out.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / TICKS
+    return out
+
+
 def _rss_mb(pid: int) -> float:
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
         if line.startswith("VmRSS:"):
@@ -46,8 +59,7 @@ def _rss_mb(pid: int) -> float:
 def one_run(minutes: float, pose_rate_hz: float, mcra: bool, record: bool,
             env: dict[str, str]) -> dict[str, float]:
     bench = Bench(BenchOptions(scenario="ntu-loop", speed=1.0, loop=True, mcra=mcra,
-                               pose_rate_hz=pose_rate_hz, record=record, fake_tick_s=0.0005,
-                               extra_env=env))
+                               pose_rate_hz=pose_rate_hz, record=record, extra_env=env))
     bench.start()
     try:
         assert bench.daemon is not None
@@ -58,6 +70,7 @@ def one_run(minutes: float, pose_rate_hz: float, mcra: bool, record: bool,
             raise RuntimeError("no poses")
         t0 = time.monotonic()
         cpu0 = _cpu_s(pid)
+        threads0 = _thread_cpu_s(pid)
         rss = [_rss_mb(pid)]
         while time.monotonic() < end:
             time.sleep(min(5.0, max(0.0, end - time.monotonic())))
@@ -65,7 +78,10 @@ def one_run(minutes: float, pose_rate_hz: float, mcra: bool, record: bool,
             elapsed = time.monotonic() - t0
             print(f"  {elapsed:6.0f} s  {len(bench.poses)} poses  rss {rss[-1]:.1f} MB",
                   file=sys.stderr, flush=True)
-        cpu = (_cpu_s(pid) - cpu0) / (time.monotonic() - t0)
+        span = time.monotonic() - t0
+        cpu = (_cpu_s(pid) - cpu0) / span
+        threads = {k: 100.0 * (v - threads0.get(k, 0.0)) / span
+                   for k, v in _thread_cpu_s(pid).items()}
         received = [r for r in bench.poses if r.t_recv >= t0]
     finally:
         bench.stop()
@@ -76,6 +92,8 @@ def one_run(minutes: float, pose_rate_hz: float, mcra: bool, record: bool,
         i = round((p["t_mono"] - bench.epoch) * 200.0)
         lat.append(r.t_recv - (bench.epoch + i / 200.0))
     ms = np.asarray(lat) * 1e3
+    print("  CPU % of a core by thread: " + ", ".join(
+        f"{k} {v:.1f}" for k, v in sorted(threads.items(), key=lambda kv: -kv[1]) if v >= 0.05))
     return {"poses": float(ms.size), "p50_ms": float(np.percentile(ms, 50)),
             "p99_ms": float(np.percentile(ms, 99)), "max_ms": float(ms.max()),
             "cpu_percent": 100.0 * cpu, "rss_start_mb": rss[0], "rss_end_mb": rss[-1],
@@ -91,7 +109,7 @@ def main() -> int:
     ap.add_argument("--no-mcra", action="store_true")
     ap.add_argument("--no-record", action="store_true", help="daemon recording off")
     ap.add_argument("--switch-interval", type=float, default=None,
-                    help="the daemon's sys.setswitchinterval (s); default Python's 0.005")
+                    help="the daemon's sys.setswitchinterval (s); default the daemon's 0.001")
     args = ap.parse_args()
     env = ({"AIDED_INS_SWITCH_INTERVAL_S": repr(args.switch_interval)}
            if args.switch_interval else {})
@@ -104,7 +122,7 @@ def main() -> int:
     print(f"median of {len(results)} run(s), {args.minutes:g} min each, pose rate "
           f"{args.pose_rate:g} Hz, MCRA {'off' if args.no_mcra else 'on'}, recording "
           f"{'off' if args.no_record else 'on'}, switch interval "
-          f"{args.switch_interval or 0.005:g} s:")
+          f"{args.switch_interval or 0.001:g} s:")
     for key in results[0]:
         print(f"  {key:<13} {statistics.median(r[key] for r in results):10.2f}")
     return 0
