@@ -3,9 +3,13 @@
 Threads and what they own:
 
 - one reader per device (``drivers`` transports): blocking reads with short time-outs; each
-  batch of samples goes on one bounded queue (full: the batch is dropped and counted, never a
-  block); raw bytes go straight to the recorder's queue.
-- the fusion thread: takes batches in arrival order, records them (the order replay repeats),
+  batch of samples goes on a bounded queue (full: the batch is dropped and counted, never a
+  block); raw bytes go straight to the recorder's queue. IMU batches wake the fusion thread;
+  the aiding sensors' batches wait in their own queue for its next wake-up, and their readers
+  read every ``aiding_read_period_s`` (20 ms): the delayed filter uses them seconds later, and
+  each wake-up of a thread costs more CPU than the samples it brings.
+- the fusion thread: takes each IMU batch as it comes, then the aiding batches queued
+  meanwhile, records them in that order (the order replay repeats),
   feeds :class:`daemon.navcore.NavCore`, publishes poses, sends WATCHDOG=1 while healthy,
   READY=1 once navigating, and judges *lost* (no IMU sample for ``lost_after_s`` of wall time).
 - the status thread: 1 Hz status on zenoh, in the recording and as systemd STATUS=.
@@ -32,6 +36,7 @@ import signal
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -42,6 +47,7 @@ from daemon.navcore import Sample, make_core
 from daemon.notify import Notifier
 from daemon.pose_json import encode_pose
 from daemon.sample_codec import encode_sample
+from daemon.thread_names import name_this_thread
 from daemon.zenoh_io import SetPose
 from fusion.measurements import Estimate, NavState, WheelSample, YawGyroSample
 
@@ -69,6 +75,11 @@ class ServiceOptions:
     status_period_s: float = 1.0
     queue_batches: int = 2000
     read_timeout_s: float = 0.05
+    aiding_read_period_s: float = 0.02
+    # How long a busy thread may hold the GIL before a waiting one gets it (Python's default
+    # is 5 ms, which would then be the latency tail of a pose).
+    switch_interval_s: float = field(default_factory=lambda: float(
+        os.environ.get("AIDED_INS_SWITCH_INTERVAL_S", "0.001")))
     watchdog_period_s: float | None = None  # None: from WATCHDOG_USEC, else 1 s
     test_hooks: bool = field(default_factory=lambda: os.environ.get("AIDED_INS_TEST_HOOKS") == "1")
     stall_s: float = field(default_factory=lambda: float(os.environ.get("AIDED_INS_STALL_S", "5")))
@@ -141,6 +152,8 @@ class Service:
         self.stop_event = threading.Event()
         self._batches: queue.Queue[tuple[str, list[Sample]]] = queue.Queue(
             self.opts.queue_batches)
+        # deque append/popleft are atomic; the bound is checked by the single producer side.
+        self._aiding: deque[tuple[str, list[Sample]]] = deque()
         self._set_pose: queue.SimpleQueue[SetPose] = queue.SimpleQueue()
         self.dropped_batches = 0
         self.core = make_core(cfg, self.opts.time_scale)
@@ -169,10 +182,7 @@ class Service:
     def start(self) -> None:
         from daemon.zenoh_io import NavZenoh, open_session
 
-        interval = os.environ.get("AIDED_INS_SWITCH_INTERVAL_S")
-        if interval:
-            # How long a busy thread may hold the GIL before a waiting one gets it.
-            sys.setswitchinterval(float(interval))
+        sys.setswitchinterval(self.opts.switch_interval_s)
 
         z = self.cfg.zenoh
         self._session = open_session(z.mode, z.listen, z.connect, z.multicast_scouting)
@@ -212,7 +222,11 @@ class Service:
                  z.listen if z.mode != "client" else z.connect, z.prefix)
 
     def _spawn(self, name: str, target: Callable[..., None], *args: Any) -> None:
-        t = threading.Thread(target=target, args=args, name=name, daemon=True)
+        def run(*a: Any) -> None:
+            name_this_thread(name)
+            target(*a)
+
+        t = threading.Thread(target=run, args=args, name=name, daemon=True)
         self._threads.append(t)
         t.start()
 
@@ -248,6 +262,7 @@ class Service:
     def _read_loop(self, name: str, reader: Reader) -> None:
         log.debug("reader %s: thread %d", name, threading.get_native_id())
         timeout = self.opts.read_timeout_s
+        imu = name == "imu"
         while not self.stop_event.is_set():
             try:
                 samples = reader.read(timeout)
@@ -257,11 +272,19 @@ class Service:
                 log.exception("%s reader failed; retrying", name)
                 time.sleep(0.2)
                 continue
-            if samples:
+            if not samples:
+                continue
+            if imu:
                 try:
                     self._batches.put_nowait((name, samples))
                 except queue.Full:
                     self.dropped_batches += 1
+                continue
+            if len(self._aiding) >= self.opts.queue_batches:
+                self.dropped_batches += 1
+            else:
+                self._aiding.append((name, samples))
+            self.stop_event.wait(self.opts.aiding_read_period_s)
 
     def _fusion_loop(self) -> None:
         log.debug("fusion: thread %d", threading.get_native_id())
@@ -299,6 +322,9 @@ class Service:
                     self.core.set_pose(request)
                 if samples:
                     self._process(name, samples)
+                aiding = self._aiding
+                while aiding:
+                    self._process(*aiding.popleft())
                 self._judge(time.monotonic())
             except Exception as exc:
                 self._fusion_error = f"{type(exc).__name__}: {exc}"
@@ -427,7 +453,8 @@ class Service:
                 "imu": c.imu, "yaw_gyro": c.yaw_gyro, "wheels": c.wheels,
                 "estimates": c.estimates, "published": c.published,
                 "out_of_order": c.out_of_order, "set_pose": c.set_pose,
-                "dropped_batches": self.dropped_batches, "queue": self._batches.qsize(),
+                "dropped_batches": self.dropped_batches,
+                "queue": self._batches.qsize() + len(self._aiding),
                 "error": self._fusion_error,
                 "std_horizontal_m": (math.hypot(est.std_north_m, est.std_east_m)
                                      if est is not None else None),
