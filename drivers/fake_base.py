@@ -167,6 +167,7 @@ class PacedRunner:
         next_stall = start + f.stall_every_s if f.stall_every_s > 0 else float("inf")
         next_vanish = start + f.vanish_every_s if f.vanish_every_s > 0 else float("inf")
         n = self._rel.shape[0]
+        ready: tuple[int, bytes] | None = None  # (sample, its bytes) prepared ahead
         while not self._stop.is_set():
             now = time.monotonic()
             with self._lock:
@@ -185,17 +186,24 @@ class PacedRunner:
             if not self.link.is_open and now >= self._absent_until:
                 self.link.open()
                 log.info("fake %s is back", self.link.path)
-            if self.link.is_open:
-                host = self.link.read(0.0)
-                if host:
-                    self.link.write(self.source.command(host))
             due = self._due(now - start)
             if due > self.sent:
-                data = self.source.chunk(self.sent, due)
+                if ready is not None and ready[0] == self.sent and due == self.sent + 1:
+                    data = ready[1]
+                else:
+                    data = self.source.chunk(self.sent, due)
                 self.sent = due
                 if self.link.is_open and not stalled:
                     self.link.write(self.injector.apply(data, now - last))
+                # The next sample's bytes now, so they go out the moment it is due.
+                ready = (due, self.source.chunk(due, due + 1)) if self.loop or due < n else None
             last = now
+            if self.link.is_open:
+                host = self.link.read(0.0)
+                if host:
+                    # Takes effect after the sample already prepared, as a real device's
+                    # command does some time after it arrives.
+                    self.link.write(self.source.command(host))
             if not self.loop and self.sent >= n:
                 self.done.set()
             # Sleep until the next sample is due (so it is written on time, and a 200 Hz device
