@@ -150,8 +150,9 @@ class Service:
         self.opts = options or ServiceOptions()
         self.notifier = notifier or Notifier()
         self.stop_event = threading.Event()
-        self._batches: queue.Queue[tuple[str, list[Sample]]] = queue.Queue(
-            self.opts.queue_batches)
+        # SimpleQueue: its get/put are C, where Queue's are Python code around a Condition (a
+        # fresh lock per wait), 200 times a second. The bound is checked by the one producer.
+        self._batches: queue.SimpleQueue[tuple[str, list[Sample]]] = queue.SimpleQueue()
         # deque append/popleft are atomic; the bound is checked by the single producer side.
         self._aiding: deque[tuple[str, list[Sample]]] = deque()
         self._set_pose: queue.SimpleQueue[SetPose] = queue.SimpleQueue()
@@ -275,16 +276,16 @@ class Service:
             if not samples:
                 continue
             if imu:
-                try:
-                    self._batches.put_nowait((name, samples))
-                except queue.Full:
+                if self._batches.qsize() >= self.opts.queue_batches:
                     self.dropped_batches += 1
+                else:
+                    self._batches.put((name, samples))
                 continue
             if len(self._aiding) >= self.opts.queue_batches:
                 self.dropped_batches += 1
             else:
                 self._aiding.append((name, samples))
-            self.stop_event.wait(self.opts.aiding_read_period_s)
+            time.sleep(self.opts.aiding_read_period_s)  # C, unlike Event.wait
 
     def _fusion_loop(self) -> None:
         log.debug("fusion: thread %d", threading.get_native_id())
@@ -385,7 +386,8 @@ class Service:
         if not self._ready_sent and state in (NavState.NAVIGATING, NavState.DEGRADED):
             self._ready_sent = True
             self.notifier.ready(self.status_words())
-        healthy = self._fusion_error is None and self._batches.qsize() < self._batches.maxsize // 2
+        backlog = self._batches.qsize()
+        healthy = self._fusion_error is None and backlog < self.opts.queue_batches // 2
         if healthy and now - self._last_watchdog >= self._watchdog_period:
             self._last_watchdog = now
             self.notifier.watchdog()
