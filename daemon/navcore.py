@@ -135,14 +135,18 @@ class NavCore:
     def set_pose(self, request: SetPose) -> bool:
         """Hand a set_pose request to the pipeline; False if it cannot take one."""
         self.counters.set_pose += 1
-        setter = getattr(self.pipeline, "set_pose", None)
-        if setter is None:
+        set_heading = getattr(self.pipeline, "set_pose", None)
+        set_position = getattr(self.pipeline, "set_position", None)
+        if set_heading is None or set_position is None:
             log.warning("the pipeline does not take set_pose; ignored")
             return False
-        if request.heading_deg is None:
-            log.warning("set_pose without heading_deg: the pipeline only takes a heading")
-            return False
-        setter(math.radians(request.heading_deg))
+        r = request
+        if r.latitude_deg is not None or r.longitude_deg is not None or r.height_m is not None:
+            set_position(None if r.latitude_deg is None else math.radians(r.latitude_deg),
+                         None if r.longitude_deg is None else math.radians(r.longitude_deg),
+                         r.height_m)
+        if r.heading_deg is not None:
+            set_heading(math.radians(r.heading_deg))
         return True
 
     # ---- internals -------------------------------------------------------------------------

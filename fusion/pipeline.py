@@ -40,11 +40,19 @@ import numpy as np
 from fusion import earth
 from fusion.alignment import Aligner, AlignmentResult
 from fusion.dataset import Dataset, DatasetMeta, FloatArray, VehicleGeometry
-from fusion.ekf import A0, BA0, BG0, BK, EK, SC, ErrorStateEkf, FilterParams
+from fusion.ekf import A0, BA0, BG0, BK, EK, P0, SC, ErrorStateEkf, FilterParams
 from fusion.mcra import Mcra, McraParams
 from fusion.measurements import Estimate, ImuSample, NavState, WheelSample, YawGyroSample
 from fusion.odometry import imu_velocity, planar_velocity
-from fusion.strapdown import LocalFrame, Strapdown, euler_quat, quat_euler, quat_to_dcm
+from fusion.strapdown import (
+    LocalFrame,
+    Strapdown,
+    euler_quat,
+    gravity,
+    quat_euler,
+    quat_to_dcm,
+    radii,
+)
 
 log = logging.getLogger(__name__)
 
@@ -183,6 +191,9 @@ class Pipeline:
         self._kvh_n = 0
         self._frame = LocalFrame(config.origin_latitude_deg * _DEG,
                                  config.origin_longitude_deg * _DEG, config.origin_height_m)
+        # Where navigation starts: the origin unless a set_pose says otherwise.
+        self._start_position = (config.origin_latitude_deg * _DEG,
+                                config.origin_longitude_deg * _DEG, config.origin_height_m)
         fp = config.filter
         self._extended = fp.extended
         self._last_t = -math.inf
@@ -301,6 +312,42 @@ class Pipeline:
         self._dirty = self._std_dirty = True
         self._rebase()
 
+    def set_position(self, latitude_rad: float | None = None, longitude_rad: float | None = None,
+                     height_m: float | None = None) -> None:
+        """Position from a ``set_pose`` message (a part given as None stays as it is).
+
+        Before alignment ends: where navigation starts (instead of the configured origin; NED
+        stays about the origin). Afterwards: the pose now moves there — the delayed filter by
+        the same offset, so the motion since its time is kept — and the position is known to
+        the configured initial accuracy, uncorrelated.
+        """
+        nav, ekf = self.nav, self.ekf
+        if nav is None or ekf is None:
+            lat, lon, h = self._start_position
+            self._start_position = (lat if latitude_rad is None else latitude_rad,
+                                    lon if longitude_rad is None else longitude_rad,
+                                    h if height_m is None else height_m)
+            return
+        row = self._published
+        lat, lon, h = (row[23], row[24], row[25]) if row else (nav.lat, nav.lon, nav.h)
+        if latitude_rad is not None:
+            nav.lat += latitude_rad - lat
+        if longitude_rad is not None:
+            nav.lon += longitude_rad - lon
+        if height_m is not None:
+            nav.h += height_m - h
+        var = self.config.filter.init_position_std ** 2
+        for i, given in enumerate((latitude_rad, longitude_rad, height_m)):  # north, east, down
+            if given is not None:
+                ekf.P[P0 + i, :] = 0.0
+                ekf.P[:, P0 + i] = 0.0
+                ekf.P[P0 + i, P0 + i] = var
+        sl = math.sin(nav.lat)
+        nav.rm, nav.rn = radii(sl)
+        nav.g = gravity(sl, nav.h)
+        self._dirty = self._std_dirty = True
+        self._rebase()
+
     # ------------------------------------------------------------------ aiding arrival
     def _yaw(self, t: float, rate: float, valid: bool) -> None:
         c = self.counters
@@ -400,13 +447,12 @@ class Pipeline:
     def _start(self, k: int, t: float) -> None:
         cfg = self.config
         fp = cfg.filter
-        lat0 = cfg.origin_latitude_deg * _DEG
+        lat0, lon0, h0 = self._start_position
         al = self._aligner.solve(lat0, cfg.initial_heading_deg * _DEG)
         self.alignment = al
         self._bg = list(al.gyro_bias_rad_s)
         q = euler_quat(al.roll_rad, al.pitch_rad, al.yaw_rad)
-        self.nav = Strapdown(q, (0.0, 0.0, 0.0), lat0, cfg.origin_longitude_deg * _DEG,
-                             cfg.origin_height_m)
+        self.nav = Strapdown(q, (0.0, 0.0, 0.0), lat0, lon0, h0)
         # Residual gyro bias: the mean of the alignment span is good to ARW/√T.
         span = max(al.samples / cfg.imu_rate_hz, 1.0)
         bias_std = math.hypot(fp.gyro_arw / math.sqrt(span), 0.1 * fp.gyro_bias)

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import itertools
+import math
+
+import pytest
 
 from daemon.config import Config, config_from_dict
 from daemon.navcore import NavCore, make_pipeline
@@ -76,3 +79,24 @@ def test_same_input_same_output() -> None:
         outs.append(est)
     assert len(outs[0]) > 100
     assert outs[0] == outs[1]
+
+
+def test_set_pose_position_and_heading_reach_the_published_pose() -> None:
+    from daemon.zenoh_io import SetPose
+
+    core = NavCore(_cfg(0.0), make_pipeline(_cfg(0.0)))
+    assert core.set_pose(SetPose(latitude_deg=1.35, longitude_deg=103.7, height_m=12.0,
+                                 heading_deg=30.0))
+    _run(core, 3.0)
+    est = core.last_estimate
+    assert est is not None and est.state is NavState.NAVIGATING
+    assert math.degrees(est.latitude_rad) == pytest.approx(1.35, abs=1e-7)
+    assert math.degrees(est.longitude_rad) == pytest.approx(103.7, abs=1e-7)
+    assert est.height_m == pytest.approx(12.0, abs=0.01)
+    assert math.degrees(est.yaw_rad) == pytest.approx(30.0, abs=0.01)
+    # Afterwards: a correction of the height alone moves only the height.
+    assert core.set_pose(SetPose(height_m=20.0))
+    _run(core, 0.5, t0=103.0)
+    moved = core.last_estimate
+    assert moved is not None and moved.height_m == pytest.approx(20.0, abs=0.01)
+    assert math.degrees(moved.latitude_rad) == pytest.approx(1.35, abs=1e-7)

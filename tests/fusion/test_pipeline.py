@@ -264,3 +264,36 @@ def test_set_pose_resets_the_heading_after_alignment(short: Dataset) -> None:
     assert np.allclose(errors, 5.0, atol=0.1)
     assert pipe.counters.updates_gated < 5
     assert np.isfinite(pipe.ekf.P).all() if pipe.ekf is not None else False
+
+
+def test_set_position_moves_the_pose_before_and_after_alignment(short: Dataset) -> None:
+    ds = _cut(short, 80.0)
+    cfg = PipelineConfig.from_meta(ds.meta, "extended", mcra=True)
+    lat0 = math.radians(ds.meta.origin.latitude_deg)
+    rm = 6335439.0  # meridian radius near the equator, m: 10 m north is 10 / rm rad
+    pipe = Pipeline(cfg)
+    assert ds.truth is not None
+    truth = {round(r[0], 3): r for r in ds.truth.tolist()}
+    pipe.set_position(lat0 + 10.0 / rm, None, ds.meta.origin.height_m + 2.0)  # while waiting
+    start: list[float] = []
+    moved: list[tuple[float, float, float]] = []
+    for r in _imu_rows(pipe, ds):
+        t = r[0]
+        est = pipe.push_imu(ImuSample(*r))
+        if est is None:
+            continue
+        ref = truth[round(t, 3)]
+        if not start:
+            start = [est.north_m - ref[1], est.east_m - ref[2], est.down_m - ref[3]]
+        if abs(t - 70.0) < 1e-9:
+            # 5 m east of where the pose is now (the filter runs 3.5 s behind this).
+            pipe.set_position(None, est.longitude_rad + 5.0 / (6378137.0 * math.cos(lat0)))
+        if t > 70.0 + 1e-9:
+            moved.append((est.north_m - ref[1], est.east_m - ref[2], est.down_m - ref[3]))
+    assert np.allclose(start, [10.0, 0.0, -2.0], atol=0.05)
+    err = np.array(moved)
+    assert err.shape[0] > 1500
+    # Position is unobservable from the aiding: the offsets stay where they were set.
+    assert np.allclose(err[:, 0], 10.0, atol=0.3) and np.allclose(err[:, 2], -2.0, atol=0.3)
+    assert np.allclose(err[:, 1], 5.0, atol=0.3)
+    assert pipe.ekf is not None and np.isfinite(pipe.ekf.P).all()
