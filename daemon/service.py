@@ -170,7 +170,9 @@ class Service:
         self._last_watchdog = -math.inf
         self._stall_until = 0.0
         self._fusion_beat = time.monotonic()
-        self._fusion_error: str | None = None
+        self._fusion_error: str | None = None  # the last one, kept for the status
+        self._fusion_errors = 0
+        self._fusion_error_t = -math.inf
         self.recorder: Any = None
         self.zenoh: Any = None
         self._session: Any = None
@@ -329,6 +331,8 @@ class Service:
                 self._judge(time.monotonic())
             except Exception as exc:
                 self._fusion_error = f"{type(exc).__name__}: {exc}"
+                self._fusion_errors += 1
+                self._fusion_error_t = time.monotonic()
                 log.exception("fusion step failed")
                 time.sleep(0.1)
 
@@ -387,7 +391,10 @@ class Service:
             self._ready_sent = True
             self.notifier.ready(self.status_words())
         backlog = self._batches.qsize()
-        healthy = self._fusion_error is None and backlog < self.opts.queue_batches // 2
+        # Healthy: no step failed for a watchdog period (one bad step is counted and reported;
+        # a loop that keeps failing stops the watchdog and systemd restarts the daemon).
+        healthy = (now - self._fusion_error_t > self._watchdog_period
+                   and backlog < self.opts.queue_batches // 2)
         if healthy and now - self._last_watchdog >= self._watchdog_period:
             self._last_watchdog = now
             self.notifier.watchdog()
@@ -420,7 +427,7 @@ class Service:
         if self.recorder is not None and self.recorder.error:
             words += f"; {self.recorder.error}"
         if self._fusion_error:
-            words += f"; fusion error {self._fusion_error}"
+            words += f"; fusion errors {self._fusion_errors}, last {self._fusion_error}"
         return words
 
     def status_bytes(self) -> bytes:
@@ -457,7 +464,7 @@ class Service:
                 "out_of_order": c.out_of_order, "set_pose": c.set_pose,
                 "dropped_batches": self.dropped_batches,
                 "queue": self._batches.qsize() + len(self._aiding),
-                "error": self._fusion_error,
+                "error": self._fusion_error, "errors": self._fusion_errors,
                 "std_horizontal_m": (math.hypot(est.std_north_m, est.std_east_m)
                                      if est is not None else None),
                 "std_yaw_deg": math.degrees(est.std_yaw_rad) if est is not None else None,

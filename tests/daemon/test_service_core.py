@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import itertools
 import math
+import threading
+import time
 
 import pytest
 
 from daemon.config import Config, config_from_dict
 from daemon.navcore import NavCore, make_pipeline
+from daemon.notify import Notifier
 from fusion.measurements import ImuSample, NavState, WheelSample, YawGyroSample
 
 
@@ -100,3 +103,36 @@ def test_set_pose_position_and_heading_reach_the_published_pose() -> None:
     moved = core.last_estimate
     assert moved is not None and moved.height_m == pytest.approx(20.0, abs=0.01)
     assert math.degrees(moved.latitude_rad) == pytest.approx(1.35, abs=1e-7)
+
+
+class _Sent(Notifier):
+    def __init__(self) -> None:
+        super().__init__(None)
+        self.sent: list[str] = []
+
+    def send(self, *fields: str) -> bool:
+        self.sent.extend(fields)
+        return True
+
+
+def test_one_failed_fusion_step_pauses_the_watchdog_for_one_period_only() -> None:
+    from daemon.service import Service, ServiceOptions
+
+    notifier = _Sent()
+    service = Service(_cfg(), options=ServiceOptions(watchdog_period_s=0.5), notifier=notifier)
+    service._judge(time.monotonic())
+    assert notifier.sent.count("WATCHDOG=1") == 1
+
+    def failing(_name: str, _samples: object) -> None:
+        raise ZeroDivisionError("a bug in one step")
+
+    service._process = failing  # type: ignore[method-assign,assignment]
+    service._batches.put(("imu", [ImuSample(100.0, 0.0, 0.0, -9.8, 0.0, 0.0, 0.0)]))
+    threading.Timer(0.1, service.stop_event.set).start()
+    service._fusion_loop()  # the step fails once: counted and reported, the loop goes on
+    assert service._fusion_errors == 1 and "a bug in one step" in service.status_words()
+    t = service._fusion_error_t
+    service._judge(t + 0.3)  # within a period of the failure: no watchdog
+    assert notifier.sent.count("WATCHDOG=1") == 1
+    service._judge(t + 0.6)  # a period without failures: the watchdog resumes
+    assert notifier.sent.count("WATCHDOG=1") == 2
