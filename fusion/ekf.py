@@ -204,7 +204,7 @@ class ErrorStateEkf:
         # step it carries tilt into position).
         phi = self.I + a + 0.5 * (a @ a) if self.params.extended else self.I + a
         P = phi @ self.P @ phi.T
-        P[np.diag_indices_from(P)] += self.Q * dt
+        P.flat[:: self.n + 1] += self.Q * dt  # the diagonal, as a strided view
         self.P = 0.5 * (P + P.T)
 
     def update(self, z: FloatArray, H: FloatArray, R: FloatArray, gate: float
@@ -233,12 +233,12 @@ class ErrorStateEkf:
         a = self.F * dt
         phi = self.I + a + 0.5 * (a @ a)
         P = phi @ self.P @ phi.T
-        P[np.diag_indices_from(P)] += self.Q * dt
+        P.flat[:: self.n + 1] += self.Q * dt  # the diagonal, as a strided view
         return P
 
     def inflate(self, dt: float) -> None:
         """Coast through a gap: grow the covariance as if ``dt`` passed with no dynamics."""
-        self.P[np.diag_indices_from(self.P)] += self.Q * dt
+        self.P.flat[:: self.n + 1] += self.Q * dt
 
 
 def gravity_gradient(latitude_rad: float, height_m: float) -> float:
