@@ -89,7 +89,7 @@ class BenchOptions:
     workdir: Path | None = None
     fake_faults: dict[str, dict[str, float]] = field(default_factory=dict)
     loop: bool = False  # loop the fakes' streams (runs longer than the scenario)
-    fake_tick_s: float = 0.002
+    fake_tick_s: float = 0.02
     daemon_debug: bool = False  # -vv: debug log (thread ids, every state change)
     ros2_odometry_key: str = ""
     # Alignment the daemon is told to do (simulator s); None: the scenario's stationary span.

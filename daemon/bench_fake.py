@@ -35,7 +35,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--garbage-per-s", type=float, default=0.0)
     p.add_argument("--invalid-rate", type=float, default=0.0)
     p.add_argument("--loop", action="store_true", help="loop the stream (long runs)")
-    p.add_argument("--tick", type=float, default=0.002, help="pacing tick, s")
+    p.add_argument("--tick", type=float, default=0.02,
+                   help="longest sleep, s (samples and host commands wake it sooner)")
     return p
 
 

@@ -93,7 +93,7 @@ class PacedRunner:
 
     def __init__(self, source: FakeSource, link: PtyLink, *, speed: float = 1.0,
                  faults: Faults | None = None, seed: int = 0, loop: bool = True,
-                 tick_s: float = 0.005) -> None:
+                 tick_s: float = 0.02) -> None:
         if speed <= 0:
             raise ValueError("speed must be positive")
         self.source = source
@@ -198,18 +198,20 @@ class PacedRunner:
                 # The next sample's bytes now, so they go out the moment it is due.
                 ready = (due, self.source.chunk(due, due + 1)) if self.loop or due < n else None
             last = now
-            if self.link.is_open:
-                host = self.link.read(0.0)
-                if host:
-                    # Takes effect after the sample already prepared, as a real device's
-                    # command does some time after it arrives.
-                    self.link.write(self.source.command(host))
             if not self.loop and self.sent >= n:
                 self.done.set()
             # Sleep until the next sample is due (so it is written on time, and a 200 Hz device
-            # costs 200 wake-ups a second), but at most a tick, to answer the host.
+            # costs 200 wake-ups a second) or the host writes, at most a tick (to notice stop,
+            # stall and vanish requests).
             wait = self.tick_s
             if self.loop or self.sent < n:
                 due_at = start + self._due_time(self.sent) / self.speed
                 wait = min(wait, max(0.0, due_at - time.monotonic()))
-            self._stop.wait(wait)
+            if not self.link.is_open:
+                self._stop.wait(wait)
+                continue
+            host = self.link.read(wait)
+            if host:
+                # Takes effect after the sample already prepared, as a real device's command
+                # does some time after it arrives.
+                self.link.write(self.source.command(host))
