@@ -153,7 +153,8 @@ class Service:
         # SimpleQueue: its get/put are C, where Queue's are Python code around a Condition (a
         # fresh lock per wait), 200 times a second. The bound is checked by the one producer.
         self._batches: queue.SimpleQueue[tuple[str, list[Sample]]] = queue.SimpleQueue()
-        # deque append/popleft are atomic; the bound is checked by the single producer side.
+        # deque append/popleft are atomic; the bound is checked before appending (approximate
+        # with two aiding readers, which is all a bound against a stalled fusion thread needs).
         self._aiding: deque[tuple[str, list[Sample]]] = deque()
         self._set_pose: queue.SimpleQueue[SetPose] = queue.SimpleQueue()
         self.dropped_batches = 0
