@@ -1,6 +1,6 @@
 """The hardware-in-loop bench: simulator -> three fake devices -> the daemon -> zenoh -> truth.
 
-Every part runs as its own process, as on the truck: the fakes (:mod:`daemon.bench_fake`) on
+Every part runs as its own process, as on the truck: the fakes (``aided-ins fake``) on
 pseudo-terminals fed by one simulator run, the daemon (``aided-ins run``) on their ports with a
 generated configuration, and this process as a zenoh subscriber that collects the poses and
 status and compares the poses with the simulator's truth (:mod:`fusion.metrics`).
@@ -219,12 +219,12 @@ class Bench:
 
     def start_fake(self, name: str) -> None:
         faults = self.opts.fake_faults.get(name, {})
-        cmd = [*self._python(), "-m", "daemon.bench_fake", name, "--data", str(self.data_path),
+        cmd = [*self._python(), "-m", "daemon", "fake", name, "--data", str(self.data_path),
                "--link", self.links[name], "--speed", repr(self.opts.speed),
                "--start-at", repr(self.epoch), "--seed", str(self.opts.seed),
                "--tick", repr(self.opts.fake_tick_s)]
-        if self.opts.loop:
-            cmd.append("--loop")
+        if not self.opts.loop:
+            cmd.append("--no-loop")
         for key, value in faults.items():
             cmd += [f"--{key.replace('_', '-')}", repr(value)]
         logf = (self.dir / f"fake-{name}.log").open("ab")

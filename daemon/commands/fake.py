@@ -4,6 +4,12 @@ For the bench: the fake's bytes come from the truck simulator's ``--scenario`` (
 drive with ``--synthetic``), paced in real time or ``--speed`` times faster, with faults on
 demand. ``PATH`` becomes a symlink to the pseudo-terminal (for ``wheels``: a fake SLCAN adapter
 that python-can's ``slcan`` interface opens). Runs until interrupted or ``--duration``.
+
+For a bench of separate processes (``daemon.bench``): ``--data FILE.npz`` takes the streams
+(``imu``, ``yaw``, ``ticks``) the bench simulated once, and ``--start-at T`` puts sample 0 at
+host monotonic ``T``, shared by all the fakes so the devices are in step; a fake started after
+``T`` (a restart) resumes with the sample due then, as a device unplugged and plugged back in.
+The pty exists at once and answers the host while it waits for its first sample.
 """
 
 from __future__ import annotations
@@ -12,9 +18,16 @@ import argparse
 import signal
 import sys
 import threading
+import time
 from types import FrameType
+from typing import TYPE_CHECKING
+
+import numpy as np
 
 from daemon.exit_codes import EX_USAGE
+
+if TYPE_CHECKING:
+    from drivers.streams import FloatArray, Streams
 
 NAME = "fake"
 HELP = "run a fake DMARS-I, KVH DSP-5000 or CAN wheel node on a pseudo-terminal"
@@ -29,6 +42,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default="ntu-loop", help="simulator scenario")
     parser.add_argument("--synthetic", action="store_true",
                         help="a synthetic drive instead of the simulator")
+    parser.add_argument("--data", default=None, metavar="FILE.npz",
+                        help="streams imu, yaw, ticks from a file instead of the simulator")
+    parser.add_argument("--start-at", type=float, default=None, metavar="T",
+                        help="host monotonic s at which sample 0 is due (default: now)")
+    parser.add_argument("--tick", type=float, default=0.02,
+                        help="longest sleep, s (samples and host commands wake it sooner)")
     parser.add_argument("--preset", default=None,
                         help="dmars: dmars-19|kvh-format-a; kvh: dsp-ascii|dsp-binary")
     parser.add_argument("--mode", default="R", choices=["R", "A", "P"],
@@ -58,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
     from drivers.fake_base import FakeSource, Faults, PacedRunner
     from drivers.mounting import Mounting
     from drivers.pty_link import PtyLink
-    from drivers.streams import from_simulator, resample, synthetic
+    from drivers.streams import resample
 
     try:
         roll, pitch, yaw = (float(x) for x in args.mounting.split(","))
@@ -77,31 +96,42 @@ def run(args: argparse.Namespace) -> int:
         counter_jump=args.counter_jump,
     )
     mounting = Mounting(roll, pitch, yaw)
-    streams = synthetic(seed=args.seed) if args.synthetic else from_simulator(args.scenario,
-                                                                               args.seed)
+    try:
+        streams = _streams(args)
+    except (OSError, KeyError, ValueError) as exc:
+        print(f"fake {args.device}: {exc}", file=sys.stderr)
+        return EX_USAGE
+    preset = args.preset or {"dmars": "dmars-19", "kvh": "dsp-ascii", "wheels": ""}[args.device]
+    stream = {"dmars": streams.imu, "kvh": streams.yaw, "wheels": streams.ticks}[args.device]
+    if args.device == "kvh" and preset == "dsp-binary":
+        stream = resample(stream, 1000.0)
+    first, start_at = 0, args.start_at
+    if start_at is not None:
+        first, start_at = _resume(stream, start_at, args.speed)
+        if first >= stream.shape[0]:
+            return 0  # the stream ended before this fake got going
+        stream = stream[first:]
     source: FakeSource
     try:
         if args.device == "dmars":
             from drivers.fake_dmars import FakeDmars
 
-            source = FakeDmars(streams.imu, preset=args.preset or "dmars-19", mounting=mounting,
-                               faults=faults, seed=args.seed)
+            source = FakeDmars(stream, preset=preset, mounting=mounting, faults=faults,
+                               seed=args.seed, start_counter=first)
         elif args.device == "kvh":
             from drivers.fake_kvh import FakeKvh
 
-            preset = args.preset or "dsp-ascii"
-            yaw_stream = resample(streams.yaw, 1000.0) if preset == "dsp-binary" else streams.yaw
-            source = FakeKvh(yaw_stream, preset=preset, mode=args.mode, mounting=mounting,
+            source = FakeKvh(stream, preset=preset, mode=args.mode, mounting=mounting,
                              faults=faults, seed=args.seed)
         else:
             from drivers.fake_wheels import FakeWheels
 
-            source = FakeWheels(streams.ticks, dbc=args.dbc, faults=faults, seed=args.seed)
+            source = FakeWheels(stream, dbc=args.dbc, faults=faults, seed=args.seed)
     except (ValueError, OSError) as exc:
         print(f"fake {args.device}: {exc}", file=sys.stderr)
         return EX_USAGE
     runner = PacedRunner(source, PtyLink(args.link), speed=args.speed, faults=faults,
-                         seed=args.seed, loop=not args.no_loop)
+                         seed=args.seed, loop=not args.no_loop, tick_s=args.tick)
     stop = threading.Event()
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
@@ -110,13 +140,15 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
     try:
-        runner.start()
+        runner.start(at=start_at)
     except OSError as exc:
         print(f"fake {args.device}: cannot create {args.link}: {exc}", file=sys.stderr)
         return EX_USAGE
     print(f"fake {args.device} ({streams.source}) on {args.link} -> {runner.link.slave_name}",
           file=sys.stderr, flush=True)
     try:
+        if start_at is not None and not stop.wait(max(0.0, start_at - time.monotonic())):
+            print(f"fake {args.device} sending from sample {first}", file=sys.stderr, flush=True)
         waited = 0.0
         while not stop.is_set() and not runner.done.is_set():
             stop.wait(0.1)
@@ -126,3 +158,28 @@ def run(args: argparse.Namespace) -> int:
     finally:
         runner.stop()
     return 0
+
+
+def _streams(args: argparse.Namespace) -> Streams:
+    from drivers.streams import Streams, from_simulator, synthetic
+
+    if args.data:
+        with np.load(args.data) as data:
+            return Streams(data["imu"], data["yaw"], data["ticks"], f"file:{args.data}")
+    return synthetic(seed=args.seed) if args.synthetic else from_simulator(args.scenario, args.seed)
+
+
+def _resume(stream: FloatArray, start_at: float, speed: float) -> tuple[int, float]:
+    """(first sample, when it is due): sample 0 at ``start_at``, or — started late — the sample
+    a device that never stopped would send a moment from now (the time to get going)."""
+    from drivers.fake_base import sample_schedule
+
+    lead_s = 0.3
+    now = time.monotonic()
+    if now + lead_s <= start_at:
+        return 0, start_at
+    rel, _ = sample_schedule(stream[:, 0])
+    first = int(np.searchsorted(rel, (now + lead_s - start_at) * speed))
+    if first >= stream.shape[0]:
+        return first, start_at
+    return first, start_at + float(rel[first]) / speed

@@ -43,7 +43,7 @@ def test_vanish_silence_and_recovery(make_bench: Callable[[], Bench]) -> None:
     reconnects = hit[1]["sensors"]["yaw_gyro"]["reconnects"]
     # Restarted, it is read again within a second of sending, and the state recovers.
     bench.start_fake("kvh")
-    t_sending = _wait_log_line(bench, "kvh", "bench fake kvh")
+    t_sending = _wait_log_line(bench, "kvh", "fake kvh sending")
     back = bench.poll_status(lambda s: "yaw_gyro" not in s["problems"]
                              and s["sensors"]["yaw_gyro"]["rate_hz"] > 0, 5.0)
     assert back is not None, daemon_log(bench)
