@@ -30,7 +30,7 @@ from typing import Any
 
 from drivers.health import Health, HealthSnapshot
 from drivers.timing import CounterClock, Unwrapper
-from drivers.wheels_can import WheelCodec, WheelSignals
+from drivers.wheels_can import FRAME_WIRE_S, WheelCodec, WheelSignals
 from fusion.measurements import WheelSample
 
 log = logging.getLogger(__name__)
@@ -62,7 +62,7 @@ class WheelReader:
         self.raw_sink = raw_sink  # raw_sink(t, arbitration_id, data) for the recorder
         self.health_counters = Health(device=f"wheels:{interface}:{channel}")
         rate = 1.0 / self.codec.cycle_time_s
-        self.clock = CounterClock(rate, learn_rate=True, latency_s=130e-6)  # ~one 8-byte frame
+        self.clock = CounterClock(rate, learn_rate=True, latency_s=FRAME_WIRE_S)
         mod = self.codec.counter_modulus or 2**62
         self._unwrap = Unwrapper(mod, max(1, mod // 2))
         self._bus: Any = None

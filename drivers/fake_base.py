@@ -72,6 +72,11 @@ class FaultInjector:
 class FakeSource(Protocol):
     """A fake device's byte generator (see the module docstring)."""
 
+    #: Seconds the bytes of one sample spend on the device's line (UART or CAN bus): a real
+    #: device's sample is complete at the host that long after it is due, and the readers
+    #: subtract it; the runner writes to the pty (which has no line) that much later.
+    wire_s: float
+
     @property
     def times(self) -> NDArray[np.float64]: ...
 
@@ -163,6 +168,7 @@ class PacedRunner:
     def _run(self) -> None:
         f = self.faults
         start = self._start_at if self._start_at is not None else time.monotonic()
+        start += self.source.wire_s  # in host time, as the readers subtract it
         last = time.monotonic()
         next_stall = start + f.stall_every_s if f.stall_every_s > 0 else float("inf")
         next_vanish = start + f.vanish_every_s if f.vanish_every_s > 0 else float("inf")

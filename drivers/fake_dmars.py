@@ -29,6 +29,8 @@ class FakeDmars:
         if imu.ndim != 2 or imu.shape[1] != 7 or imu.shape[0] == 0:
             raise ValueError("imu must have shape (n, 7): t, ax, ay, az, gx, gy, gz")
         self.codec = FrameCodec(preset)
+        lay = self.codec.layout
+        self.wire_s = lay.length * 10 / lay.baudrate  # a frame on the UART, 8N1
         m = mounting or Mounting()
         self._times = imu[:, 0].copy()
         self._accel = m.to_device(imu[:, 1:4])

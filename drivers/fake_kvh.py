@@ -28,6 +28,7 @@ class FakeKvh:
         if yaw.ndim != 2 or yaw.shape[1] != 2 or yaw.shape[0] == 0:
             raise ValueError("yaw must have shape (n, 2): t, rate")
         self.codec = make_kvh_codec(preset, mode)
+        self.wire_s = self.codec.line_bytes * 10 / self.codec.baudrate  # one line, 8N1
         self.mode = KvhMode(mode)
         factor = (mounting or Mounting()).yaw_axis_factor
         self._times = yaw[:, 0].copy()

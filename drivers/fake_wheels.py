@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from drivers.fake_base import Faults
-from drivers.wheels_can import WheelCodec, WheelSignals
+from drivers.wheels_can import FRAME_WIRE_S, WheelCodec, WheelSignals
 
 DIR_STANDSTILL, DIR_FORWARD, DIR_REVERSE = 0, 1, 2
 
@@ -34,6 +34,7 @@ class FakeWheels:
         if ticks.ndim != 2 or ticks.shape[1] != 3 or ticks.shape[0] == 0:
             raise ValueError("ticks must have shape (n, 3): t, left_ticks, right_ticks")
         self.codec = WheelCodec(dbc, signals)
+        self.wire_s = FRAME_WIRE_S
         self._times = ticks[:, 0].copy()
         counts = np.floor(ticks[:, 1:3]).astype(np.int64)
         self._counts = counts

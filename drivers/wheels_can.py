@@ -31,6 +31,8 @@ if TYPE_CHECKING:
 
 DEFAULT_DBC = "rear_wheels.dbc"
 DIRECTION_INVALID = 3
+#: An 8-byte standard frame on a 500 kbit/s bus (~111 bits with stuffing and spacing), s.
+FRAME_WIRE_S = 130e-6
 
 
 def default_dbc_path() -> Path:

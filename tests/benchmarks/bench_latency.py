@@ -8,8 +8,9 @@ resident memory at the start, the end and the peak (sampled every 5 s).
 
     .venv/bin/python tests/benchmarks/bench_latency.py [--minutes 10] [--runs 1]
 
-The due time is when the fake was scheduled to write the sample; the fake sleeps until then
-(``drivers.fake_base``), so its own wake-up lateness (~0.1 ms) is inside the figure.
+The fake writes a frame when a real DMARS-I's would be complete on its 115200 baud line, its
+due time plus 1.65 ms (``drivers.fake_base``): latency counts from then, so the fake's own
+wake-up lateness (~0.1 ms) is inside the figure, the line time of the frame is not.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from daemon.bench import Bench, BenchOptions
+from drivers.fake_dmars import FakeDmars
 
 TICKS = os.sysconf("SC_CLK_TCK")
 
@@ -86,11 +88,12 @@ def one_run(minutes: float, pose_rate_hz: float, mcra: bool, record: bool,
     finally:
         bench.stop()
         bench.cleanup()
+    wire_s = FakeDmars(np.zeros((1, 7))).wire_s
     lat = []
     for r in received:
         p = json.loads(r.payload)
         i = round((p["t_mono"] - bench.epoch) * 200.0)
-        lat.append(r.t_recv - (bench.epoch + i / 200.0))
+        lat.append(r.t_recv - (bench.epoch + i / 200.0 + wire_s))
     ms = np.asarray(lat) * 1e3
     print("  CPU % of a core by thread: " + ", ".join(
         f"{k} {v:.1f}" for k, v in sorted(threads.items(), key=lambda kv: -kv[1]) if v >= 0.05))

@@ -387,3 +387,32 @@ def test_chunked_slcan_reads_lines_cut_anywhere(streams: Streams) -> None:
         os.close(slave)
     assert damaged >= 1
     assert msgs == frames
+
+
+def test_runner_writes_a_sample_when_its_frame_would_be_off_the_line(
+        streams: Streams, tmp_path: Path) -> None:
+    """Sample i goes out at start + t_i + the frame's line time (a pty has no baud rate; the
+    reader subtracts that time), never before."""
+    import select
+    import tty
+
+    fake = FakeDmars(streams.imu)
+    assert fake.wire_s == pytest.approx(19 * 10 / 115200)
+    runner = PacedRunner(fake, PtyLink(tmp_path / "dmars"))
+    at = time.monotonic() + 0.2
+    runner.start(at=at)
+    fd = os.open(str(tmp_path / "dmars"), os.O_RDONLY | os.O_NOCTTY)
+    try:
+        tty.setraw(fd)
+        arrivals = []
+        while len(arrivals) < 5:
+            assert select.select([fd], [], [], 2.0)[0]
+            got = os.read(fd, 4096)
+            arrivals += [time.monotonic()] * (len(got) // 19)
+    finally:
+        os.close(fd)
+        runner.stop()
+    due = at + (streams.imu[:5, 0] - streams.imu[0, 0]) + fake.wire_s
+    early = np.array(arrivals[:5]) - due
+    assert early.min() > -1e-4  # not before the frame is complete
+    assert early.max() < 0.05  # and soon after (a loaded machine wakes late)
