@@ -87,6 +87,7 @@ class BenchOptions:
     zenoh_mode: str = "peer"  # "client": the daemon connects to a router this bench starts
     prefix: str = "truck/nav"
     workdir: Path | None = None
+    # Per fake: its `aided-ins fake` fault options, dashes as underscores (garbage_per_s, ...).
     fake_faults: dict[str, dict[str, float]] = field(default_factory=dict)
     loop: bool = False  # loop the fakes' streams (runs longer than the scenario)
     fake_tick_s: float = 0.02
@@ -224,7 +225,7 @@ class Bench:
                "--start-at", repr(self.epoch), "--seed", str(self.opts.seed),
                "--tick", repr(self.opts.fake_tick_s)]
         if not self.opts.loop:
-            cmd.append("--no-loop")
+            cmd += ["--no-loop", "--stay"]  # a device that stops sending, still plugged in
         for key, value in faults.items():
             cmd += [f"--{key.replace('_', '-')}", repr(value)]
         logf = (self.dir / f"fake-{name}.log").open("ab")

@@ -141,6 +141,9 @@ class NavCore:
             log.warning("the pipeline does not take set_pose; ignored")
             return False
         r = request
+        if r == SetPose():
+            log.warning("set_pose without any value; ignored")
+            return False
         if r.latitude_deg is not None or r.longitude_deg is not None or r.height_m is not None:
             set_position(None if r.latitude_deg is None else math.radians(r.latitude_deg),
                          None if r.longitude_deg is None else math.radians(r.longitude_deg),

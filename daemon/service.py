@@ -392,9 +392,10 @@ class Service:
             self._ready_sent = True
             self.notifier.ready(self.status_words())
         backlog = self._batches.qsize()
-        # Healthy: no step failed for a watchdog period (one bad step is counted and reported;
-        # a loop that keeps failing stops the watchdog and systemd restarts the daemon).
-        healthy = (now - self._fusion_error_t > self._watchdog_period
+        # Healthy: no step failed for half a watchdog period (the period is half of systemd's
+        # WatchdogSec, so one bad step delays a ping by less than that; a loop that keeps
+        # failing stops the watchdog and systemd restarts the daemon).
+        healthy = (now - self._fusion_error_t > 0.5 * self._watchdog_period
                    and backlog < self.opts.queue_batches // 2)
         if healthy and now - self._last_watchdog >= self._watchdog_period:
             self._last_watchdog = now

@@ -222,17 +222,30 @@ def _chunked_slcan_bus() -> type:
     python-can reads an SLCAN adapter one byte per ``read(1)`` — a select and a read system
     call per byte, ~25 per frame, most of the wheel reader's CPU. This reads the pending bytes
     in one call and hands python-can one line at a time from them; parsing stays python-can's.
-    Ports without a file descriptor (pyserial URLs) keep python-can's own reading.
+    Ports without a file descriptor (pyserial URLs) keep python-can's own reading. It overrides
+    python-can's private ``_read`` (and uses ``_buffer``, ``serialPortOrig``), hence the pinned
+    major version; ``test_chunked_slcan_reads_lines_cut_anywhere`` checks it.
+
+    One difference: a line that is not ASCII raises ``ValueError`` (the reader counts a damaged
+    frame and reads on), where python-can's own reading raises ``CanOperationError`` (which the
+    reader would take for a lost adapter and reopen).
     """
     from can import CanOperationError
     from can.interfaces.slcan import slcanBus
 
     class ChunkedSlcanBus(slcanBus):
+        _poll_fd: int | None = None
+        _poll: select.poll
+
         def _read(self, timeout: float | None) -> str | None:
             fd = getattr(self.serialPortOrig, "fd", None)
             if fd is None:
                 return super()._read(timeout)
             buf: bytearray = self._buffer
+            if self._poll_fd != fd:
+                self._poll = select.poll()
+                self._poll.register(fd, select.POLLIN)
+                self._poll_fd = fd
             deadline = None if timeout is None else time.monotonic() + timeout
             while True:
                 ends = [i for i in (buf.find(b"\r"), buf.find(b"\a")) if i >= 0]
@@ -240,12 +253,12 @@ def _chunked_slcan_bus() -> type:
                     end = min(ends) + 1
                     line = bytes(buf[:end])
                     del buf[:end]
-                    return line.decode()  # a damaged line raises ValueError, as python-can's
+                    return line.decode()  # not ASCII: ValueError, a damaged frame
                 if len(buf) > _SLCAN_MAX_LINE:
                     buf.clear()
                     raise ValueError("SLCAN line without terminator")
-                left = None if deadline is None else max(0.0, deadline - time.monotonic())
-                if not select.select([fd], [], [], left)[0]:
+                left = None if deadline is None else max(0.0, deadline - time.monotonic()) * 1e3
+                if not self._poll.poll(left):
                     return None
                 try:
                     data = os.read(fd, 4096)

@@ -46,9 +46,12 @@ def _unpacker(dtype: str) -> struct.Struct:
     """The ``struct`` twin of a field's numpy dtype (e.g. ``'>i2'`` -> ``'>h'``)."""
     dt = np.dtype(dtype)
     code = {("i", 1): "b", ("u", 1): "B", ("i", 2): "h", ("u", 2): "H", ("i", 4): "i",
-            ("u", 4): "I", ("i", 8): "q", ("u", 8): "Q", ("f", 4): "f", ("f", 8): "d"}
+            ("u", 4): "I", ("i", 8): "q", ("u", 8): "Q", ("f", 2): "e", ("f", 4): "f",
+            ("f", 8): "d"}.get((dt.kind, dt.itemsize))
+    if code is None:
+        raise ValueError(f"frame field dtype {dtype!r}: use an integer or float type")
     order = "<" if dt.byteorder == "|" else dt.byteorder  # single bytes have no order
-    return struct.Struct(order + code[(dt.kind, dt.itemsize)])
+    return struct.Struct(order + code)
 
 
 @dataclass(slots=True)

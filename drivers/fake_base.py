@@ -194,8 +194,10 @@ class PacedRunner:
                 log.info("fake %s is back", self.link.path)
             due = self._due(now - start)
             if due > self.sent:
-                if ready is not None and ready[0] == self.sent and due == self.sent + 1:
-                    data = ready[1]
+                # A source keeps state from chunk to chunk (angles, counter jumps, fault
+                # draws): each sample is made exactly once.
+                if ready is not None and ready[0] == self.sent:
+                    data = ready[1] + self.source.chunk(self.sent + 1, due)
                 else:
                     data = self.source.chunk(self.sent, due)
                 self.sent = due

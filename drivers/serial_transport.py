@@ -9,7 +9,8 @@ within a second. Readers never raise for I/O trouble; they count it in their hea
 seconds and return the samples completed meanwhile as ``fusion.measurements`` types, in vehicle
 axes, time-stamped on the host monotonic clock (``drivers.timing``). ``samples(stop)`` iterates
 until the ``threading.Event`` is set. ``health()`` is safe to call from any thread. Only decoding
-(vectorised) and bookkeeping happen here: nothing CPU-heavy.
+and bookkeeping happen here, in plain Python per read (a read at a device's pace holds one
+frame, where numpy's per-call overhead would be most of the cost): nothing CPU-heavy.
 
 Optional ``raw_sink(t, data)`` receives every chunk of raw bytes with its receipt time (for the
 recorder) in the reader thread; it must be quick.
@@ -117,14 +118,14 @@ class SerialLink:
             if left <= 0:
                 return b""
             time.sleep(min(left, max(0.0, self._next_try - time.monotonic()), 0.05) or 0.005)
-        poll = self._poll
+        poll, fd = self._poll, self._fd
         assert poll is not None
         try:
             # Straight from the descriptor (pyserial opens it non-blocking): pyserial's read()
             # costs two selects, two reads and two ioctls per frame, this one poll and one read.
-            if not poll.poll(timeout * 1e3):
+            if not poll.poll(max(0.0, timeout) * 1e3):
                 return b""
-            data = os.read(self._fd, 65536)
+            data = os.read(fd, 65536)
             if not data:  # readable but empty: the other end is gone
                 raise serial.SerialException("port readable but returned no data")
             return data

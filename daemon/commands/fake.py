@@ -58,6 +58,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=0.0,
                         help="stop after this many seconds (0: run until interrupted)")
     parser.add_argument("--no-loop", action="store_true", help="stop at the end of the stream")
+    parser.add_argument("--stay", action="store_true",
+                        help="with --no-loop: stay attached and silent after the end")
     g = parser.add_argument_group("faults")
     g.add_argument("--corrupt-rate", type=float, default=0.0, help="per byte")
     g.add_argument("--drop-rate", type=float, default=0.0, help="per byte")
@@ -150,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
         if start_at is not None and not stop.wait(max(0.0, start_at - time.monotonic())):
             print(f"fake {args.device} sending from sample {first}", file=sys.stderr, flush=True)
         waited = 0.0
-        while not stop.is_set() and not runner.done.is_set():
+        while not stop.is_set() and (args.stay or not runner.done.is_set()):
             stop.wait(0.1)
             waited += 0.1
             if args.duration and waited >= args.duration:

@@ -115,7 +115,7 @@ class _Sent(Notifier):
         return True
 
 
-def test_one_failed_fusion_step_pauses_the_watchdog_for_one_period_only() -> None:
+def test_one_failed_fusion_step_pauses_the_watchdog_briefly() -> None:
     from daemon.service import Service, ServiceOptions
 
     notifier = _Sent()
@@ -132,7 +132,7 @@ def test_one_failed_fusion_step_pauses_the_watchdog_for_one_period_only() -> Non
     service._fusion_loop()  # the step fails once: counted and reported, the loop goes on
     assert service._fusion_errors == 1 and "a bug in one step" in service.status_words()
     t = service._fusion_error_t
-    service._judge(t + 0.3)  # within a period of the failure: no watchdog
+    service._judge(t + 0.2)  # within half a period of the failure: no watchdog
     assert notifier.sent.count("WATCHDOG=1") == 1
-    service._judge(t + 0.6)  # a period without failures: the watchdog resumes
+    service._judge(t + 0.6)  # later, and a period since the last one: the watchdog resumes
     assert notifier.sent.count("WATCHDOG=1") == 2

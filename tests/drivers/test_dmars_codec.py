@@ -293,3 +293,21 @@ def test_frame_at_a_time_equals_whole_stream_through_faults() -> None:
     # failures: the corrupted frame and the misaligned frame at the stray byte; gaps: the
     # frame lost to corruption and the deliberate jump
     assert split.stats.checksum_failures == 2 and split.stats.counter_gaps == 2
+
+
+@pytest.mark.parametrize("preset", ["dmars-19", "kvh-format-a"])
+def test_one_frame_paths_equal_the_array_path(preset: str) -> None:
+    # feed() one frame at a time decodes with struct, feed_block() with numpy: same readings,
+    # same statistics (invalid flags included), for every layout.
+    enc = FrameCodec(preset)
+    valid = enc.layout.valid_value
+    rng = np.random.default_rng(3)
+    frames = [enc.encode(c, valid if c % 7 else 0, tuple(rng.normal(0, 0.5, 3)),
+                         tuple(rng.normal(0, 5.0, 3))) for c in range(1, 60)]
+    one, blocks, whole = FrameCodec(preset), FrameCodec(preset), FrameCodec(preset)
+    a = [r for f in frames for r in one.feed(f)]
+    b = [r for f in frames for r in blocks.feed_block(f).readings()]
+    c = whole.feed(b"".join(frames))
+    assert a == b == c and len(a) == len(frames)
+    assert one.stats == blocks.stats == whole.stats
+    assert one.stats.invalid_flags == sum(1 for k in range(1, 60) if k % 7 == 0)
