@@ -802,10 +802,13 @@ class Pipeline:
             rows.append(hv)
             zs.extend(zv)
         # Heading: INS yaw minus the KVH-integrated yaw (eq. 27-28).
-        use_yaw = self._yaw_seen and t - self._yaw_k_t <= cfg.yaw_stale_s
+        # The KVH heading at the INS state's time tj, not at the aiding sample's time t: a wheel
+        # frame between two IMU samples is fused at the next one, up to an IMU interval later
+        # (in a turn that difference alone was enough to gate the update).
+        use_yaw = self._yaw_seen and self._tj - self._yaw_k_t <= cfg.yaw_stale_s
         if use_yaw:
             _roll, pitch, yaw = nav.euler()
-            yaw_k = self._yaw_k + self._yaw_k_rate * (t - self._yaw_k_t)
+            yaw_k = self._yaw_k + self._yaw_k_rate * (self._tj - self._yaw_k_t)
             zy = math.remainder(yaw - yaw_k, 2.0 * math.pi)
             hy = np.zeros((1, states))
             if self._extended:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterator
 from dataclasses import replace
@@ -297,3 +298,16 @@ def test_set_position_moves_the_pose_before_and_after_alignment(short: Dataset) 
     assert np.allclose(err[:, 0], 10.0, atol=0.3) and np.allclose(err[:, 2], -2.0, atol=0.3)
     assert np.allclose(err[:, 1], 5.0, atol=0.3)
     assert pipe.ekf is not None and np.isfinite(pipe.ekf.P).all()
+
+
+def test_wheel_frames_between_imu_samples_are_not_gated(short: Dataset) -> None:
+    # CAN frames arrive at any phase of the IMU's clock; the simulator's lie on its grid. A
+    # frame just after an IMU sample is fused at the next one, and the KVH heading it is fused
+    # with must be taken at that time too (it was taken at the frame's: ~15 % gated).
+    for shift_s in (0.0002, 0.0008, 0.0031):
+        wheels = short.wheels.copy()
+        wheels[:, 0] += shift_s
+        moved = dataclasses.replace(short, wheels=wheels)
+        _, pipe = replay(moved, PipelineConfig.from_meta(moved.meta, "extended", mcra=False))
+        assert pipe.counters.updates > 400
+        assert pipe.counters.updates_gated <= 2, shift_s
