@@ -931,39 +931,42 @@ def replay(dataset: Dataset, config: PipelineConfig, progress: object = None
     # Aiding events merged by time (KVH before wheels at equal times), then, for each IMU
     # sample, the aiding events up to its time.
     a_times = np.concatenate([yg[:, 0], wh[:, 0]])
-    a_kind = np.concatenate([np.zeros(len(yg), np.int8), np.ones(len(wh), np.int8)])
-    a_order = np.argsort(a_times, kind="stable")
-    rows_y, rows_w = yg.tolist(), wh.tolist()
-    aiding = [rows_w[i - len(yg)] if k else rows_y[i]
-              for i, k in zip(a_order.tolist(), a_kind[a_order].tolist(), strict=True)]
-    kinds = a_kind[a_order].tolist()
-    upto = np.searchsorted(a_times[a_order], imu[:, 0], side="right").tolist()
+    order = np.argsort(a_times, kind="stable")
+    # Columns as lists (a few big lists, not one small list per row: cheaper to build).
+    yt, yr = yg[:, 0].tolist(), yg[:, 1].tolist()
+    wt, wl, wr = wh[:, 0].tolist(), wh[:, 1].tolist(), wh[:, 2].tolist()
+    ny = len(yt)
+    events = order.tolist()  # < ny: a KVH sample, else wheel sample (index - ny)
+    upto = np.searchsorted(a_times[order], imu[:, 0], side="right").tolist()
     on_imu, on_yaw, on_wheel = pipe._imu, pipe._yaw, pipe._wheel
     out: list[tuple[float, ...]] = []
     append = out.append
     update = getattr(progress, "update", None)
     step = max(len(upto) // 50, 1)
+    n_events = len(events)
     a = 0
-    for i, r in enumerate(imu.tolist()):
+    for i, (t, ax, ay, az, gx, gy, gz) in enumerate(zip(*imu[:, :7].T.tolist(), strict=True)):
         end = upto[i]
         while a < end:
-            e = aiding[a]
-            if kinds[a]:
-                on_wheel(e[0], e[1], e[2], True)
+            j = events[a]
+            if j >= ny:
+                j -= ny
+                on_wheel(wt[j], wl[j], wr[j], True)
             else:
-                on_yaw(e[0], e[1], True)
+                on_yaw(yt[j], yr[j], True)
             a += 1
-        row = on_imu(r[0], r[1], r[2], r[3], r[4], r[5], r[6])
+        row = on_imu(t, ax, ay, az, gx, gy, gz)
         if row is not None:
             append(row)
         if update is not None and i % step == 0:
             update(float(i + a))
-    while a < len(aiding):
-        e = aiding[a]
-        if kinds[a]:
-            on_wheel(e[0], e[1], e[2], True)
+    while a < n_events:
+        j = events[a]
+        if j >= ny:
+            j -= ny
+            on_wheel(wt[j], wl[j], wr[j], True)
         else:
-            on_yaw(e[0], e[1], True)
+            on_yaw(yt[j], yr[j], True)
         a += 1
     if not out:
         return np.empty((0, POSE_WIDTH)), pipe
