@@ -943,10 +943,9 @@ def replay(dataset: Dataset, config: PipelineConfig, progress: object = None
     append = out.append
     update = getattr(progress, "update", None)
     step = max(len(upto) // 50, 1)
-    n_events = len(events)
-    a = 0
-    for i, (t, ax, ay, az, gx, gy, gz) in enumerate(zip(*imu[:, :7].T.tolist(), strict=True)):
-        end = upto[i]
+
+    def aiding_until(a: int, end: int) -> int:
+        """Feed aiding events ``a .. end-1``; returns ``end``."""
         while a < end:
             j = events[a]
             if j >= ny:
@@ -955,19 +954,17 @@ def replay(dataset: Dataset, config: PipelineConfig, progress: object = None
             else:
                 on_yaw(yt[j], yr[j], True)
             a += 1
+        return a
+
+    a = 0
+    for i, (t, ax, ay, az, gx, gy, gz) in enumerate(zip(*imu[:, :7].T.tolist(), strict=True)):
+        a = aiding_until(a, upto[i])
         row = on_imu(t, ax, ay, az, gx, gy, gz)
         if row is not None:
             append(row)
         if update is not None and i % step == 0:
             update(float(i + a))
-    while a < n_events:
-        j = events[a]
-        if j >= ny:
-            j -= ny
-            on_wheel(wt[j], wl[j], wr[j], True)
-        else:
-            on_yaw(yt[j], yr[j], True)
-        a += 1
+    aiding_until(a, len(events))
     if not out:
         return np.empty((0, POSE_WIDTH)), pipe
     poses = np.array(out)[:, :POSE_WIDTH]
