@@ -222,6 +222,10 @@ class Mcra:
         self._empty: FloatArray = np.zeros((0, c))
         self._empty.flags.writeable = False
         self._fill = 0
+        # push_sample's samples not yet copied into _acc, flat (a list append is far cheaper
+        # than a numpy row write; they go over in one copy when a push completes the hop).
+        self._pend: list[float] = []
+        self._npend = 0
         self._frames = 0
         self._pushed = 0
         self._emitted = 0
@@ -258,7 +262,7 @@ class Mcra:
     @property
     def pushed(self) -> int:
         """Input samples accepted so far."""
-        return self._pushed
+        return self._pushed + self._npend
 
     @property
     def emitted(self) -> int:
@@ -324,10 +328,21 @@ class Mcra:
             f"MCRA input channel {self.names[col]} sample {self._pushed + row} is "
             f"{float(x[row, col])!r}; samples must be finite")
 
+    def _settle(self) -> None:
+        """Copy push_sample's pending samples into the hop block."""
+        n = self._npend
+        if n:
+            self._acc[self._fill:self._fill + n] = np.array(self._pend).reshape(n, self.channels)
+            self._fill += n
+            self._pushed += n
+            self._pend.clear()
+            self._npend = 0
+
     def push(self, x: FloatArray) -> FloatArray:
         """Add (n, channels) samples; return the (m, channels) samples that became final."""
         if self._flushed:
             raise RuntimeError("MCRA was flushed; make a new instance for a new stream")
+        self._settle()
         if not isinstance(x, np.ndarray):
             x = np.asarray(x, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != self.channels:
@@ -357,22 +372,25 @@ class Mcra:
         """Add one sample given as a sequence of ``channels`` floats (cheapest per-sample path)."""
         if len(values) != self.channels:
             raise ValueError(f"expected {self.channels} values, got {len(values)}")
-        for col, v in enumerate(values):
-            if not math.isfinite(v):
-                raise ValueError(
-                    f"MCRA input channel {self.names[col]} sample {self._pushed} is {v!r}; "
-                    "samples must be finite")
-        if self._fill + 1 < self.params.hop and not self._flushed:
-            self._acc[self._fill] = values
-            self._fill += 1
-            self._pushed += 1
+        if not math.isfinite(sum(values)):  # one test for all; a sum can overflow: then each
+            for col, v in enumerate(values):
+                if not math.isfinite(v):
+                    raise ValueError(
+                        f"MCRA input channel {self.names[col]} sample {self.pushed} is {v!r}; "
+                        "samples must be finite")
+        if self._flushed:
+            raise RuntimeError("MCRA was flushed; make a new instance for a new stream")
+        self._pend.extend(values)
+        self._npend += 1
+        if self._fill + self._npend < self.params.hop:
             return self._empty
-        return self.push(np.asarray(values, dtype=np.float64).reshape(1, self.channels))
+        return self.push(self._empty)
 
     def flush(self) -> FloatArray:
         """End of stream: return every sample not yet returned (the zero-padded tail)."""
         if self._flushed:
             return self._empty
+        self._settle()
         self._flushed = True
         m = self.params.hop
         fill = self._fill
@@ -387,7 +405,7 @@ class Mcra:
 
     def batch(self, x: FloatArray) -> FloatArray:
         """Whole recording in, same length out (equal to streaming plus ``flush``)."""
-        if self._pushed or self._frames:
+        if self.pushed or self._frames:
             raise RuntimeError("batch needs a fresh Mcra instance")
         head = self.push(x)
         tail = self.flush()
