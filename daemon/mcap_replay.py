@@ -54,13 +54,16 @@ class ReplayResult:
 
 
 def code_fingerprint() -> str:
-    """SHA-1 of the fusion package's sources: a replay with other code need not match."""
+    """SHA-1 of the fusion package's sources: a replay with other code need not match. (The
+    build record is left out: compiled and interpreted runs give the same bits.)"""
     import hashlib
 
     import fusion
 
     h = hashlib.sha1()
     for path in sorted(Path(fusion.__file__).parent.glob("*.py")):
+        if path.name == "_compiled_sources.py":
+            continue
         h.update(path.name.encode())
         h.update(path.read_bytes())
     return h.hexdigest()

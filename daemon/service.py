@@ -42,6 +42,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol
 
+import fusion
 from daemon.config import Config
 from daemon.navcore import Sample, make_core
 from daemon.notify import Notifier
@@ -224,6 +225,11 @@ class Service:
         self.notifier.status("initializing: waiting for the IMU")
         log.info("aided-ins running: zenoh %s %s, prefix %s", z.mode,
                  z.listen if z.mode != "client" else z.connect, z.prefix)
+        compiled = fusion.compiled_modules()
+        if compiled:
+            log.info("fusion hot path compiled: %s", ", ".join(compiled))
+        else:  # correct, but about twice the CPU: say so
+            log.warning("fusion runs uncompiled (no mypyc build): install with pip to compile")
 
     def _spawn(self, name: str, target: Callable[..., None], *args: Any) -> None:
         def run(*a: Any) -> None:

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import logging
 import math
+from array import array
 from collections import deque
 from dataclasses import asdict, dataclass, field
 from typing import Protocol
@@ -935,39 +936,37 @@ def replay(dataset: Dataset, config: PipelineConfig, progress: object = None
     # Columns as lists (a few big lists, not one small list per row: cheaper to build).
     yt, yr = yg[:, 0].tolist(), yg[:, 1].tolist()
     wt, wl, wr = wh[:, 0].tolist(), wh[:, 1].tolist(), wh[:, 2].tolist()
+    it, iax, iay, iaz, igx, igy, igz = imu[:, :7].T.tolist()
     ny = len(yt)
-    events = order.tolist()  # < ny: a KVH sample, else wheel sample (index - ny)
-    upto = np.searchsorted(a_times[order], imu[:, 0], side="right").tolist()
-    on_imu, on_yaw, on_wheel = pipe._imu, pipe._yaw, pipe._wheel
-    out: list[tuple[float, ...]] = []
-    append = out.append
+    events: list[int] = order.tolist()  # < ny: a KVH sample, else wheel sample (index - ny)
+    upto: list[int] = np.searchsorted(a_times[order], imu[:, 0], side="right").tolist()
+    upto.append(len(events))  # after the last IMU sample: the rest
+    # The published poses' columns as raw doubles: keeping 26-tuples of float objects alive
+    # made every garbage collection walk them.
+    out = array("d")
     update = getattr(progress, "update", None)
-    step = max(len(upto) // 50, 1)
-
-    def aiding_until(a: int, end: int) -> int:
-        """Feed aiding events ``a .. end-1``; returns ``end``."""
+    step = max(len(it) // 50, 1)
+    a = 0
+    for i in range(len(it) + 1):
+        end = upto[i]
         while a < end:
             j = events[a]
             if j >= ny:
                 j -= ny
-                on_wheel(wt[j], wl[j], wr[j], True)
+                pipe._wheel(wt[j], wl[j], wr[j], True)
             else:
-                on_yaw(yt[j], yr[j], True)
+                pipe._yaw(yt[j], yr[j], True)
             a += 1
-        return a
-
-    a = 0
-    for i, (t, ax, ay, az, gx, gy, gz) in enumerate(zip(*imu[:, :7].T.tolist(), strict=True)):
-        a = aiding_until(a, upto[i])
-        row = on_imu(t, ax, ay, az, gx, gy, gz)
+        if i == len(it):
+            break
+        row = pipe._imu(it[i], iax[i], iay[i], iaz[i], igx[i], igy[i], igz[i])
         if row is not None:
-            append(row)
+            out.extend(row[:POSE_WIDTH])
         if update is not None and i % step == 0:
             update(float(i + a))
-    aiding_until(a, len(events))
     if not out:
         return np.empty((0, POSE_WIDTH)), pipe
-    poses = np.array(out)[:, :POSE_WIDTH]
+    poses = np.frombuffer(out, dtype=np.float64).reshape(-1, POSE_WIDTH).copy()
     poses[:, 7:10] /= _DEG
     poses[:, 16:19] /= _DEG
     return poses, pipe

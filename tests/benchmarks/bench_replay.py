@@ -13,6 +13,7 @@ import argparse
 import statistics
 import time
 
+import fusion
 from fusion.pipeline import PipelineConfig, replay
 from fusion.sim import simulate
 
@@ -34,6 +35,7 @@ def main() -> None:
     span = float(ds.imu[-1, 0] - ds.imu[0, 0])
     print(f"ntu-loop seed {args.seed}: {span:.1f} s of data, {len(ds.imu)} IMU samples, "
           f"median of {args.runs} runs")
+    print("compiled (mypyc):", ", ".join(fusion.compiled_modules()) or "nothing")
     for label, mode, mcra, free in CONFIGS:
         times, cpu = [], []
         for _ in range(args.runs):

@@ -10,7 +10,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from fusion.dataset import Dataset
+from fusion.dataset import Dataset, FloatArray
 from fusion.measurements import ImuSample, NavState, WheelSample, YawGyroSample
 from fusion.metrics import compute_metrics
 from fusion.pipeline import PassThrough, Pipeline, PipelineConfig, estimate_row, replay
@@ -211,10 +211,14 @@ def test_heading_keeps_being_aided_when_the_wheels_stop(short: Dataset) -> None:
     assert np.isfinite(poses).all()
 
 
-class _DelayedPassThrough(PassThrough):
-    """MCRA's 3.5 s latency without changing the samples."""
+class _DelayedPassThrough:
+    """MCRA's 3.5 s latency without changing the samples (a Denoiser of its own: the
+    compiled PassThrough cannot be subclassed from interpreted code)."""
 
     latency_samples = 699
+
+    def push_sample(self, values: list[float]) -> FloatArray:
+        return PassThrough().push_sample(values)
 
 
 def test_predictor_over_the_mcra_horizon_is_exact_on_clean_data(run: SimRun) -> None:
