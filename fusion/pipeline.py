@@ -82,6 +82,115 @@ class PassThrough:
         return np.asarray(values, dtype=np.float64).reshape(1, 3)
 
 
+class _PreIntegral:
+    """The output predictor at one raw sample: rotation R_k from the fixed pre-integration
+    frame (quaternion), velocity and position sums U_k, W_k, and the sample time. Named float
+    fields, not a tuple: compiled, they are stored unboxed, and the ring is reused."""
+
+    qw: float
+    qx: float
+    qy: float
+    qz: float
+    u0: float
+    u1: float
+    u2: float
+    w0: float
+    w1: float
+    w2: float
+    t: float
+
+    def __init__(self) -> None:
+        self.qw, self.qx, self.qy, self.qz = 1.0, 0.0, 0.0, 0.0
+        self.u0 = self.u1 = self.u2 = self.w0 = self.w1 = self.w2 = self.t = 0.0
+
+    def reset(self, t: float) -> None:
+        """The identity (nothing integrated yet) at time ``t``."""
+        self.qw, self.qx, self.qy, self.qz = 1.0, 0.0, 0.0, 0.0
+        self.u0 = self.u1 = self.u2 = self.w0 = self.w1 = self.w2 = 0.0
+        self.t = t
+
+    def copy_from(self, o: _PreIntegral) -> None:
+        self.qw, self.qx, self.qy, self.qz = o.qw, o.qx, o.qy, o.qz
+        self.u0, self.u1, self.u2 = o.u0, o.u1, o.u2
+        self.w0, self.w1, self.w2 = o.w0, o.w1, o.w2
+        self.t = o.t
+
+
+class _Published:
+    """What the predictor published for raw sample ``k``: NED position, velocity, yaw."""
+
+    k: int
+    n: float
+    e: float
+    d: float
+    vn: float
+    ve: float
+    vd: float
+    yaw: float
+
+    def __init__(self) -> None:
+        self.k = -1
+        self.n = self.e = self.d = self.vn = self.ve = self.vd = self.yaw = 0.0
+
+
+class _Base:
+    """The filter state at ``j`` as the predictor uses it (set by each re-base): C_j R_jᵀ as a
+    quaternion and a DCM, velocity, gravity minus Coriolis, NED and geodetic position, the
+    pre-integrals at j, the Coriolis rate, and the Earth rate seen in the pre-integration
+    frame."""
+
+    bw: float
+    bx: float
+    by: float
+    bz: float
+    m00: float
+    m01: float
+    m02: float
+    m10: float
+    m11: float
+    m12: float
+    m20: float
+    m21: float
+    m22: float
+    vn: float
+    ve: float
+    vd: float
+    gn: float
+    ge: float
+    gd: float
+    pn: float
+    pe: float
+    pd: float
+    pre: _PreIntegral
+    lat: float
+    lon: float
+    h: float
+    rmh: float
+    rnh_cos: float
+    an: float
+    ae: float
+    ad: float
+    g: float
+    yaw: float
+    accel_bias_std: float
+    ex: float
+    ey: float
+    ez: float
+
+    def __init__(self) -> None:
+        self.bw, self.bx, self.by, self.bz = 1.0, 0.0, 0.0, 0.0
+        self.m00, self.m01, self.m02 = 1.0, 0.0, 0.0
+        self.m10, self.m11, self.m12 = 0.0, 1.0, 0.0
+        self.m20, self.m21, self.m22 = 0.0, 0.0, 1.0
+        self.vn = self.ve = self.vd = self.gn = self.ge = self.gd = 0.0
+        self.pn = self.pe = self.pd = 0.0
+        self.pre = _PreIntegral()
+        self.lat = self.lon = self.h = 0.0
+        self.rmh = self.rnh_cos = 1.0
+        self.an = self.ae = self.ad = self.g = self.yaw = self.accel_bias_std = 0.0
+        self.ex = self.ey = self.ez = 0.0
+
+
 @dataclass(slots=True)
 class PipelineConfig:
     """Everything the pipeline needs; :meth:`from_meta` fills it from a dataset's meta.toml."""
@@ -237,12 +346,8 @@ class Pipeline:
         self._acc_k = [0.0, 0.0]  # Σ corrected KVH rate, samples
         # Predictor: pre-integrals and ring buffer, and the base from the last filter step.
         self._ring_size = self._delay + int(2.0 * config.imu_rate_hz) + 64
-        self._ring: list[tuple[float, ...]] = [()] * self._ring_size
-        self._pq = (1.0, 0.0, 0.0, 0.0)
-        self._pu = [0.0, 0.0, 0.0]
-        self._pw = [0.0, 0.0, 0.0]
-        self._ebody = (0.0, 0.0, 0.0)
-        self._base: tuple[float, ...] = ()
+        self._ring = [_PreIntegral() for _ in range(self._ring_size)]
+        self._base = _Base()
         self._std = (0.0,) * 9
         self._published: tuple[float, ...] = ()
         self._dirty = True  # the filter state was corrected since the last re-base
@@ -250,7 +355,7 @@ class Pipeline:
         # What the predictor published for each raw index, and the running mean square of its
         # difference from the filter once the filter gets there (N, E, D, vN, vE, vD, yaw):
         # the published pose's error is that difference plus the filter's own error.
-        self._pub_ring: list[tuple[float, ...]] = [()] * self._ring_size
+        self._pub_ring = [_Published() for _ in range(self._ring_size)]
         self._pred_var = [0.0] * 7
         self._amb = config.filter.accel_bias  # horizontal accelerometer-bias sigma (m/s²)
         self._std_t = -math.inf
@@ -479,7 +584,7 @@ class Pipeline:
         while self._yaw_q and self._yaw_q[0][0] <= t:
             self._yaw_q.popleft()
             self.counters.yaw_late += 1
-        self._ring[k % self._ring_size] = (*self._pq, *self._pu, *self._pw, t)
+        self._ring[k % self._ring_size].reset(t)
         self._rebase()
         self.state = NavState.NAVIGATING
         log.info("aligned: roll %.3f deg pitch %.3f deg heading %.3f deg over %d samples",
@@ -490,13 +595,16 @@ class Pipeline:
                  gx: float, gy: float, gz: float) -> None:
         if k == self._j:  # the alignment sample itself is the base
             return
-        bg, ba, ea = self._bg, self._ba, self._ebody
-        qw, qx, qy, qz = self._pq
+        bg, ba, base = self._bg, self._ba, self._base
+        ring, size = self._ring, self._ring_size
+        p = ring[(k - 1) % size]  # the sample before: the predictor runs on every sample
+        qw, qx, qy, qz = p.qw, p.qx, p.qy, p.qz
         c00, c01, c02, c10, c11, c12, c20, c21, c22 = quat_to_dcm(qw, qx, qy, qz)
         # Earth rate is fixed in the pre-integration frame; seen from the body it turns.
-        tx = (gx - bg[0] - (c00 * ea[0] + c10 * ea[1] + c20 * ea[2])) * dt
-        ty = (gy - bg[1] - (c01 * ea[0] + c11 * ea[1] + c21 * ea[2])) * dt
-        tz = (gz - bg[2] - (c02 * ea[0] + c12 * ea[1] + c22 * ea[2])) * dt
+        ex, ey, ez = base.ex, base.ey, base.ez
+        tx = (gx - bg[0] - (c00 * ex + c10 * ey + c20 * ez)) * dt
+        ty = (gy - bg[1] - (c01 * ex + c11 * ey + c21 * ez)) * dt
+        tz = (gz - bg[2] - (c02 * ex + c12 * ey + c22 * ez)) * dt
         vx = (ax - ba[0]) * dt
         vy = (ay - ba[1]) * dt
         vz = (az - ba[2]) * dt
@@ -506,13 +614,13 @@ class Pipeline:
         du0 = c00 * bx + c01 * by + c02 * bz
         du1 = c10 * bx + c11 * by + c12 * bz
         du2 = c20 * bx + c21 * by + c22 * bz
-        u, w = self._pu, self._pw
-        w[0] += (u[0] + 0.5 * du0) * dt
-        w[1] += (u[1] + 0.5 * du1) * dt
-        w[2] += (u[2] + 0.5 * du2) * dt
-        u[0] += du0
-        u[1] += du1
-        u[2] += du2
+        e = ring[k % size]
+        e.w0 = p.w0 + (p.u0 + 0.5 * du0) * dt
+        e.w1 = p.w1 + (p.u1 + 0.5 * du1) * dt
+        e.w2 = p.w2 + (p.u2 + 0.5 * du2) * dt
+        e.u0 = p.u0 + du0
+        e.u1 = p.u1 + du1
+        e.u2 = p.u2 + du2
         a2 = tx * tx + ty * ty + tz * tz
         if a2 < 1e-4:
             pw = 1.0 - a2 / 8.0 + a2 * a2 / 384.0
@@ -527,8 +635,8 @@ class Pipeline:
         ry = qw * py - qx * pz + qy * pw + qz * px
         rz = qw * pz + qx * py - qy * px + qz * pw
         n = 1.0 / math.sqrt(rw * rw + rx * rx + ry * ry + rz * rz)
-        self._pq = (rw * n, rx * n, ry * n, rz * n)
-        self._ring[k % self._ring_size] = (*self._pq, u[0], u[1], u[2], w[0], w[1], w[2], t)
+        e.qw, e.qx, e.qy, e.qz = rw * n, rx * n, ry * n, rz * n
+        e.t = t
 
     def _rebase(self) -> None:
         """Take the filter state at ``j`` as the predictor's base."""
@@ -537,31 +645,28 @@ class Pipeline:
         self._dirty = False
         self._since_rebase = 0
         ent = self._ring[self._j % self._ring_size]
-        rw, rx, ry, rz = ent[0], -ent[1], -ent[2], -ent[3]  # R_jᵀ
+        rw, rx, ry, rz = ent.qw, -ent.qx, -ent.qy, -ent.qz  # R_jᵀ
         qw, qx, qy, qz = nav.qw, nav.qx, nav.qy, nav.qz
         bw = qw * rw - qx * rx - qy * ry - qz * rz
         bx = qw * rx + qx * rw + qy * rz - qz * ry
         by = qw * ry - qx * rz + qy * rw + qz * rx
         bz = qw * rz + qx * ry - qy * rx + qz * rw
-        m = quat_to_dcm(bw, bx, by, bz)
+        m00, m01, m02, m10, m11, m12, m20, m21, m22 = quat_to_dcm(bw, bx, by, bz)
         sl, cl = math.sin(nav.lat), math.cos(nav.lat)
         wn, wd = _OMEGA * cl, -_OMEGA * sl
         rnh, rmh = nav.rn + nav.h, nav.rm + nav.h
         en, ee, ed = nav.ve / rnh, -nav.vn / rmh, -nav.ve * sl / (cl * rnh)
         an, ae, ad = 2.0 * wn + en, ee, 2.0 * wd + ed
         vn, ve, vd = nav.vn, nav.ve, nav.vd
-        gn = -(ae * vd - ad * ve)
-        ge = -(ad * vn - an * vd)
-        gd = nav.g - (an * ve - ae * vn)
         pn, pe, pd = self._frame.ned(nav.lat, nav.lon, nav.h)
         pub = self._pub_ring[self._j % self._ring_size]
-        if pub and pub[0] == self._j:
+        if pub.k == self._j:
             _, yaw = quat_euler(qw, qx, qy, qz)[1:]
-            dyaw = math.remainder(pub[7] - yaw, 2.0 * math.pi)
+            dyaw = math.remainder(pub.yaw - yaw, 2.0 * math.pi)
             pv = self._pred_var
             a = self.config.predictor_var_gain
-            for i, dv in enumerate((pub[1] - pn, pub[2] - pe, pub[3] - pd, pub[4] - nav.vn,
-                                    pub[5] - nav.ve, pub[6] - nav.vd, dyaw)):
+            for i, dv in enumerate((pub.n - pn, pub.e - pe, pub.d - pd, pub.vn - nav.vn,
+                                    pub.ve - nav.ve, pub.vd - nav.vd, dyaw)):
                 e2 = dv * dv
                 # Quick to grow (motion starts), slow to forget.
                 pv[i] += (a * 10.0 if e2 > pv[i] else a) * (e2 - pv[i])
@@ -571,54 +676,67 @@ class Pipeline:
             self._update_std()
             self._std_dirty = False
             self._std_t = self._tj
+        b = self._base
+        b.bw, b.bx, b.by, b.bz = bw, bx, by, bz
+        b.m00, b.m01, b.m02, b.m10, b.m11, b.m12 = m00, m01, m02, m10, m11, m12
+        b.m20, b.m21, b.m22 = m20, m21, m22
+        b.vn, b.ve, b.vd = vn, ve, vd
+        b.gn = -(ae * vd - ad * ve)
+        b.ge = -(ad * vn - an * vd)
+        b.gd = nav.g - (an * ve - ae * vn)
+        b.pn, b.pe, b.pd = pn, pe, pd
+        b.pre.copy_from(ent)  # a copy: the ring entry is reused once the ring comes round
+        b.lat, b.lon, b.h, b.rmh, b.rnh_cos = nav.lat, nav.lon, nav.h, rmh, rnh * cl
+        b.an, b.ae, b.ad, b.g = an, ae, ad, nav.g
+        b.yaw = quat_euler(qw, qx, qy, qz)[2]
+        b.accel_bias_std = self._amb
         # Earth rate in the pre-integration frame (Mᵀ ω_ie), removed from the raw gyros.
-        self._ebody = (m[0] * wn + m[6] * wd, m[1] * wn + m[7] * wd, m[2] * wn + m[8] * wd)
-        self._base = (bw, bx, by, bz, *m, vn, ve, vd, gn, ge, gd, pn, pe, pd,
-                      ent[4], ent[5], ent[6], ent[7], ent[8], ent[9], ent[10],
-                      nav.lat, nav.lon, nav.h, rmh, rnh * cl, an, ae, ad, nav.g,
-                      quat_euler(qw, qx, qy, qz)[2], self._amb)
+        b.ex, b.ey, b.ez = m00 * wn + m20 * wd, m01 * wn + m21 * wd, m02 * wn + m22 * wd
 
     def _publish(self, k: int, t: float) -> tuple[float, ...] | None:
         b = self._base
         ent = self._ring[k % self._ring_size]
-        bw, bx, by, bz = b[0], b[1], b[2], b[3]
-        m00, m01, m02, m10, m11, m12, m20, m21, m22 = b[4:13]
-        vn, ve, vd, gn, ge, gd, pn, pe, pd = b[13:22]
-        uj0, uj1, uj2, wj0, wj1, wj2, tj = b[22:29]
-        d = ent[10] - tj
-        du0, du1, du2 = ent[4] - uj0, ent[5] - uj1, ent[6] - uj2
-        dw0 = ent[7] - wj0 - uj0 * d
-        dw1 = ent[8] - wj1 - uj1 * d
-        dw2 = ent[9] - wj2 - uj2 * d
+        pj = b.pre
+        m00, m01, m02, m10, m11, m12 = b.m00, b.m01, b.m02, b.m10, b.m11, b.m12
+        m20, m21, m22 = b.m20, b.m21, b.m22
+        vn, ve, vd = b.vn, b.ve, b.vd
+        uj0, uj1, uj2 = pj.u0, pj.u1, pj.u2
+        d = ent.t - pj.t
+        du0, du1, du2 = ent.u0 - uj0, ent.u1 - uj1, ent.u2 - uj2
+        dw0 = ent.w0 - pj.w0 - uj0 * d
+        dw1 = ent.w1 - pj.w1 - uj1 * d
+        dw2 = ent.w2 - pj.w2 - uj2 * d
         hd2 = 0.5 * d * d
-        dn = vn * d + m00 * dw0 + m01 * dw1 + m02 * dw2 + gn * hd2
-        de = ve * d + m10 * dw0 + m11 * dw1 + m12 * dw2 + ge * hd2
-        dd = vd * d + m20 * dw0 + m21 * dw1 + m22 * dw2 + gd * hd2
+        dn = vn * d + m00 * dw0 + m01 * dw1 + m02 * dw2 + b.gn * hd2
+        de = ve * d + m10 * dw0 + m11 * dw1 + m12 * dw2 + b.ge * hd2
+        dd = vd * d + m20 * dw0 + m21 * dw1 + m22 * dw2 + b.gd * hd2
         # Coriolis on the velocity: ∫ a × v dt = a × (displacement), exact when turning.
-        an, ae, ad = b[34], b[35], b[36]
+        an, ae, ad = b.an, b.ae, b.ad
         ovn = vn + m00 * du0 + m01 * du1 + m02 * du2 - (ae * dd - ad * de)
         ove = ve + m10 * du0 + m11 * du1 + m12 * du2 - (ad * dn - an * dd)
-        ovd = vd + m20 * du0 + m21 * du1 + m22 * du2 + b[37] * d - (an * de - ae * dn)
-        rw, rx, ry, rz = ent[0], ent[1], ent[2], ent[3]
+        ovd = vd + m20 * du0 + m21 * du1 + m22 * du2 + b.g * d - (an * de - ae * dn)
+        bw, bx, by, bz = b.bw, b.bx, b.by, b.bz
+        rw, rx, ry, rz = ent.qw, ent.qx, ent.qy, ent.qz
         qw = bw * rw - bx * rx - by * ry - bz * rz
         qx = bw * rx + bx * rw + by * rz - bz * ry
         qy = bw * ry - bx * rz + by * rw + bz * rx
         qz = bw * rz + bx * ry - by * rx + bz * rw
         roll, pitch, yaw = quat_euler(qw, qx, qy, qz)
-        lat = b[29] + dn / b[32]
-        lon = b[30] + de / b[33]
-        h = b[31] - dd
+        lat = b.lat + dn / b.rmh
+        lon = b.lon + de / b.rnh_cos
+        h = b.h - dd
         s = self._std
         s0, s1, s3, s4 = s[0], s[1], s[3], s[4]
         # Turning over the horizon uncovers the accelerometer-bias/tilt ambiguity that the
         # raw-IMU prediction carries: its error grows with 2|sin(Δψ/2)|.
-        turn = 2.0 * abs(math.sin(0.5 * (yaw - b[38]))) * b[39]
+        turn = 2.0 * abs(math.sin(0.5 * (yaw - b.yaw))) * b.accel_bias_std
         if turn > 0.0:
             xv, xp = turn * d, turn * hd2
             xv2, xp2 = xv * xv, xp * xp
             s0, s1 = math.sqrt(s0 * s0 + xp2), math.sqrt(s1 * s1 + xp2)
             s3, s4 = math.sqrt(s3 * s3 + xv2), math.sqrt(s4 * s4 + xv2)
-        row = (t, pn + dn, pe + de, pd + dd, ovn, ove, ovd, roll, pitch, yaw,
+        n, e, down = b.pn + dn, b.pe + de, b.pd + dd
+        row = (t, n, e, down, ovn, ove, ovd, roll, pitch, yaw,
                s0, s1, s[2], s3, s4, s[5], s[6], s[7], s[8], qw, qx, qy, qz, lat, lon, h)
         if not math.isfinite(sum(row)):
             self.counters.nonfinite_estimates += 1
@@ -629,7 +747,9 @@ class Pipeline:
                 and self._tj - self._last_aid_t > self.config.degraded_after_s):
             self.state = NavState.DEGRADED
         self._published = row
-        self._pub_ring[k % self._ring_size] = (k, row[1], row[2], row[3], ovn, ove, ovd, yaw)
+        pub = self._pub_ring[k % self._ring_size]
+        pub.k, pub.n, pub.e, pub.d, pub.vn, pub.ve, pub.vd, pub.yaw = (
+            k, n, e, down, ovn, ove, ovd, yaw)
         return row
 
     def _estimate(self, r: tuple[float, ...]) -> Estimate:
