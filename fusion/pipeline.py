@@ -99,7 +99,7 @@ class _PreIntegral:
     w2: float
     t: float
 
-    def __init__(self) -> None:
+    def __init__(self) -> None:  # what reset(0.0) does, here so mypyc sees every field set
         self.qw, self.qx, self.qy, self.qz = 1.0, 0.0, 0.0, 0.0
         self.u0 = self.u1 = self.u2 = self.w0 = self.w1 = self.w2 = self.t = 0.0
 
