@@ -221,6 +221,40 @@ def test_one_sample_pushes_equal_batch_and_latency_is_n_minus_1() -> None:
     assert np.array_equal(np.concatenate(out), Mcra(PAPER).batch(x))
 
 
+def test_runs_of_one_sample_pushes_mixed_with_blocks_and_flush_equal_batch() -> None:
+    """push_sample keeps its samples aside until a hop completes: runs of them (shorter and
+    longer than a hop) between block pushes, the count, and a flush mid-hop lose nothing."""
+    x = _SIGNAL[:1500]
+    mcra = Mcra(PAPER)
+    out, k = [], 0
+    for run, block in ((3, 10), (349, 0), (500, 1), (7, 200)):
+        for row in x[k:k + run]:
+            out.append(mcra.push_sample(row.tolist()))
+        k += run
+        assert mcra.pushed == k
+        out.append(mcra.push(x[k:k + block]))
+        k += block
+    for row in x[k:k + 20]:  # pending when the stream ends
+        out.append(mcra.push_sample(row.tolist()))
+    k += 20
+    assert mcra.pushed == k
+    out.append(mcra.flush())
+    assert np.array_equal(np.concatenate(out), Mcra(PAPER).batch(x[:k]))
+
+
+def test_a_bad_one_sample_push_after_pending_ones_names_its_index() -> None:
+    mcra = Mcra(PAPER, names=("ax", "ay", "az"))
+    for row in _SIGNAL[:5]:
+        mcra.push_sample(row.tolist())
+    with pytest.raises(ValueError, match=r"channel ax sample 5 is"):
+        mcra.push_sample([np.nan, 0.0, 0.0])
+    with pytest.raises(ValueError, match=r"expected 3 values, got 2"):
+        mcra.push_sample([0.0, 0.0])
+    # A sum that overflows is no reason to reject finite values.
+    mcra.push_sample([1e308, 1e308, 0.0])
+    assert mcra.pushed == 6
+
+
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
 def test_non_finite_input_is_rejected_naming_channel_and_sample(bad: float) -> None:
     mcra = Mcra(PAPER, names=("ax", "ay", "az"))
