@@ -1,24 +1,54 @@
 """Build hook: compile the fusion hot path with mypyc (everything else is in pyproject.toml).
 
 The per-sample code (strapdown, output predictor, delayed filter) is scalar float arithmetic
-and interpreter overhead was most of its cost; mypyc compiles the same typed Python to C, with
-the same IEEE double operations and libm calls, so results do not change bit for bit. A record
-of the compiled sources' hashes lets ``fusion/__init__.py`` refuse a build older than its
-source (an editable install keeps the compiled modules next to the ``.py`` files).
+and interpreter overhead was most of its cost. mypyc compiles the same typed Python to C with
+the same IEEE double operations in the same order (``-ffp-contract=off``: no fused
+multiply-add, which the interpreter never does) and the same math functions, so the results
+do not change by a bit.
+
+After a successful build a record of the compiled sources' SHA-256 is written next to the
+compiled modules; ``fusion/__init__.py`` refuses a compiled module whose source has changed
+since (an editable install keeps them next to the ``.py`` files, and Python loads them first).
+``AIDED_INS_NO_COMPILE=1`` installs the plain sources (no C compiler needed; about half the
+speed; the daemon says so in its log).
 """
 
 import hashlib
+import importlib.machinery
+import os
 from pathlib import Path
 
-from mypyc.build import mypycify
 from setuptools import setup
+from setuptools.command.build_ext import build_ext
 
 COMPILED = ["fusion/strapdown.py", "fusion/pipeline.py", "fusion/odometry.py"]
+HERE = Path(__file__).parent
 
-here = Path(__file__).parent
-record = {path: hashlib.sha256((here / path).read_bytes()).hexdigest() for path in COMPILED}
-(here / "fusion" / "_compiled_sources.py").write_text(
-    '"""Written by setup.py: SHA-256 of each source compiled by mypyc."""\n\n'
-    f"SHA256 = {record!r}\n")
 
-setup(ext_modules=mypycify(COMPILED, opt_level="3", group_name="fusion_native"))
+class BuildExtWithRecord(build_ext):
+    """build_ext, then the record of what was compiled, where the modules went."""
+
+    def run(self) -> None:
+        super().run()
+        target = Path(self.get_ext_fullpath("fusion.pipeline")).parent
+        names = {Path(path).stem for path in COMPILED}
+        # A module compiled by an earlier build of a longer list would shadow its source.
+        for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+            for old in target.glob(f"*{suffix}"):
+                if "." not in old.name[:-len(suffix)] and old.name[:-len(suffix)] not in names:
+                    old.unlink()
+        record = {p: hashlib.sha256((HERE / p).read_bytes()).hexdigest() for p in COMPILED}
+        (target / "_compiled_sources.py").write_text(
+            '"""Written by setup.py after a build: SHA-256 of each source compiled by mypyc."""'
+            f"\n\nSHA256 = {record!r}\n")
+
+
+if os.environ.get("AIDED_INS_NO_COMPILE") == "1":
+    setup()
+else:
+    from mypyc.build import mypycify
+
+    extensions = mypycify(COMPILED, opt_level="3", group_name="fusion_native")
+    for ext in extensions:
+        ext.extra_compile_args = [*ext.extra_compile_args, "-ffp-contract=off"]
+    setup(ext_modules=extensions, cmdclass={"build_ext": BuildExtWithRecord})

@@ -345,7 +345,10 @@ class Pipeline:
         self._acc_w = [0.0, 0.0, 0.0, 0.0]  # Σ corrected gyro (3), steps
         self._acc_k = [0.0, 0.0]  # Σ corrected KVH rate, samples
         # Predictor: pre-integrals and ring buffer, and the base from the last filter step.
-        self._ring_size = self._delay + int(2.0 * config.imu_rate_hz) + 64
+        # It must hold the filter's lag, delay + reorder window (which the bench scales with
+        # its speed), and some: the re-base reads the entry at j.
+        self._ring_size = (self._delay + int((2.0 + config.reorder_window_s) * config.imu_rate_hz)
+                           + 64)
         self._ring = [_PreIntegral() for _ in range(self._ring_size)]
         self._base = _Base()
         self._std = (0.0,) * 9

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib.machinery
+import os
 import shutil
 import subprocess
 import sys
@@ -13,12 +14,18 @@ from pathlib import Path
 import pytest
 
 import fusion
+import fusion.odometry
 import fusion.pipeline
+import fusion.strapdown
 from fusion.pipeline import PipelineConfig, replay
 from fusion.sim import simulate
 
 FUSION_DIR = Path(fusion.__file__).parent
 SUFFIX = importlib.machinery.EXTENSION_SUFFIXES[0]
+HOT = (fusion.odometry, fusion.pipeline, fusion.strapdown)
+needs_build = pytest.mark.skipif(
+    os.environ.get("AIDED_INS_NO_COMPILE") == "1",
+    reason="installed with AIDED_INS_NO_COMPILE=1: nothing compiled to check")
 
 
 def _digest(path: Path) -> str:
@@ -38,16 +45,22 @@ def test_a_compiled_module_must_match_its_source(tmp_path: Path) -> None:
         fusion.check_build(tmp_path, {})  # compiled, but by no build that left a record
     (tmp_path / f"pipeline{SUFFIX}").unlink()
     fusion.check_build(tmp_path, {})  # plain source: nothing to check
+    (tmp_path / "pipeline.cpython-312-x86_64-linux-gnu.so").write_bytes(b"")
+    assert fusion.compiled_modules(tmp_path) == []  # another Python's build is not loaded
+    (tmp_path / f"strapdown{SUFFIX}").write_bytes(b"")
+    with pytest.raises(ImportError, match="without its source"):
+        fusion.check_build(tmp_path, {"fusion/strapdown.py": _digest(source)})
 
 
+@needs_build
 def test_the_hot_path_is_compiled() -> None:
     record = fusion._record()
     assert record, "fusion is not built: install with `.venv/bin/pip install -e .`"
     built = sorted(Path(path).stem for path in record)
-    assert {"pipeline", "strapdown"} <= set(built)
+    assert built == sorted(m.__name__.split(".")[1] for m in HOT)
     assert fusion.compiled_modules() == built
-    assert fusion.pipeline.__file__ is not None
-    assert fusion.pipeline.__file__.endswith(SUFFIX)
+    for module in HOT:
+        assert module.__file__ is not None and module.__file__.endswith(SUFFIX), module
 
 
 _INTERPRETED = textwrap.dedent("""
@@ -64,10 +77,13 @@ _INTERPRETED = textwrap.dedent("""
 """)
 
 
+@needs_build
 def test_compiled_and_interpreted_replays_are_bit_identical(tmp_path: Path) -> None:
-    """mypyc does the same IEEE operations in the same order and calls the same libm: the
-    compiled pipeline must give exactly the poses of its source run by the interpreter."""
-    assert fusion.compiled_modules(), "fusion is not built: nothing to compare"
+    """mypyc does the same IEEE operations in the same order and calls the same math
+    functions: the compiled pipeline must give exactly the poses of its source run by the
+    interpreter."""
+    for module in HOT:
+        assert module.__file__ is not None and module.__file__.endswith(SUFFIX), module
     copy = tmp_path / "fusion"
     copy.mkdir()
     for path in FUSION_DIR.glob("*.py"):
