@@ -138,6 +138,20 @@ def test_output_predictor_agrees_with_the_delayed_filter(short: Dataset, mcra: b
         assert np.max(np.abs(diff[:, 3])) < 1e-7
 
 
+def test_a_long_reorder_window_keeps_the_predictor_exact(short: Dataset) -> None:
+    """The bench scales the reorder window with its speed: the filter then lags seconds behind,
+    and the predictor's ring must still hold the filter's sample (free INS: the two integrate
+    the same samples: over a 3 s lag the predictor differs from the filter by under a mm)."""
+    ds = _cut(short, 80.0)
+    poses = []
+    for window_s in (0.05, 3.0):
+        cfg = replace(PipelineConfig.from_meta(ds.meta, "paper", mcra=False, free=True),
+                      reorder_window_s=window_s)
+        poses.append(replay(ds, cfg)[0])
+    assert poses[0].shape == poses[1].shape and poses[0].shape[0] > 3000
+    assert np.max(np.abs(poses[1][:, 1:7] - poses[0][:, 1:7])) < 0.005  # m, m/s
+
+
 def test_gating_rejects_a_slipping_wheel() -> None:
     slip = (SlipEpisode(start_s=80.0, duration_s=3.0, slip_ratio=0.4, wheel="both"),)
     ds = _cut(simulate("ntu-loop", seed=5, errors=SensorErrors(slip_episodes=slip)).dataset,
