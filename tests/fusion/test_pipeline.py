@@ -138,7 +138,7 @@ def test_output_predictor_agrees_with_the_delayed_filter(short: Dataset, mcra: b
         assert np.max(np.abs(diff[:, 3])) < 1e-7
 
 
-def test_a_long_reorder_window_keeps_the_predictor_exact(short: Dataset) -> None:
+def test_a_long_reorder_window_keeps_the_predictor_on_its_base(short: Dataset) -> None:
     """The bench scales the reorder window with its speed: the filter then lags seconds behind,
     and the predictor's ring must still hold the filter's sample (free INS: the two integrate
     the same samples: over a 3 s lag the predictor differs from the filter by under a mm)."""
