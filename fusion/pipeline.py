@@ -1070,6 +1070,7 @@ def replay(dataset: Dataset, config: PipelineConfig, progress: object = None
     update = getattr(progress, "update", None)
     step = max(len(it) // 50, 1)
     a = 0
+    # The pipeline's methods are called directly: compiled, these are native calls.
     for i in range(len(it) + 1):
         end = upto[i]
         while a < end:
