@@ -662,9 +662,9 @@ class Pipeline:
         an, ae, ad = 2.0 * wn + en, ee, 2.0 * wd + ed
         vn, ve, vd = nav.vn, nav.ve, nav.vd
         pn, pe, pd = self._frame.ned(nav.lat, nav.lon, nav.h)
+        yaw = quat_euler(qw, qx, qy, qz)[2]
         pub = self._pub_ring[self._j % self._ring_size]
         if pub.k == self._j:
-            _, yaw = quat_euler(qw, qx, qy, qz)[1:]
             dyaw = math.remainder(pub.yaw - yaw, 2.0 * math.pi)
             pv = self._pred_var
             a = self.config.predictor_var_gain
@@ -691,7 +691,7 @@ class Pipeline:
         b.pre.copy_from(ent)  # a copy: the ring entry is reused once the ring comes round
         b.lat, b.lon, b.h, b.rmh, b.rnh_cos = nav.lat, nav.lon, nav.h, rmh, rnh * cl
         b.an, b.ae, b.ad, b.g = an, ae, ad, nav.g
-        b.yaw = quat_euler(qw, qx, qy, qz)[2]
+        b.yaw = yaw
         b.accel_bias_std = self._amb
         # Earth rate in the pre-integration frame (Mᵀ ω_ie), removed from the raw gyros.
         b.ex, b.ey, b.ez = m00 * wn + m20 * wd, m01 * wn + m21 * wd, m02 * wn + m22 * wd
