@@ -35,7 +35,8 @@ class BuildExtWithRecord(build_ext):
         # A module compiled by an earlier build of a longer list would shadow its source.
         for suffix in importlib.machinery.EXTENSION_SUFFIXES:
             for old in target.glob(f"*{suffix}"):
-                if "." not in old.name[:-len(suffix)] and old.name[:-len(suffix)] not in names:
+                stem = old.name[:-len(suffix)]
+                if "." not in stem and stem not in names:
                     old.unlink()
         record = {p: hashlib.sha256((HERE / p).read_bytes()).hexdigest() for p in COMPILED}
         (target / "_compiled_sources.py").write_text(

@@ -32,6 +32,11 @@ def _digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def _assert_hot_path_loaded_compiled() -> None:
+    for module in HOT:
+        assert module.__file__ is not None and module.__file__.endswith(SUFFIX), module
+
+
 def test_a_compiled_module_must_match_its_source(tmp_path: Path) -> None:
     source = tmp_path / "pipeline.py"
     source.write_text("x = 1\n")
@@ -59,12 +64,11 @@ def test_the_hot_path_is_compiled() -> None:
     built = sorted(Path(path).stem for path in record)
     assert built == sorted(m.__name__.split(".")[1] for m in HOT)
     assert fusion.compiled_modules() == built
-    for module in HOT:
-        assert module.__file__ is not None and module.__file__.endswith(SUFFIX), module
+    _assert_hot_path_loaded_compiled()
 
 
 _INTERPRETED = textwrap.dedent("""
-    import hashlib, sys
+    import hashlib
     import fusion, fusion.pipeline
     from fusion.pipeline import PipelineConfig, replay
     from fusion.sim import simulate
@@ -82,8 +86,7 @@ def test_compiled_and_interpreted_replays_are_bit_identical(tmp_path: Path) -> N
     """mypyc does the same IEEE operations in the same order and calls the same math
     functions: the compiled pipeline must give exactly the poses of its source run by the
     interpreter."""
-    for module in HOT:
-        assert module.__file__ is not None and module.__file__.endswith(SUFFIX), module
+    _assert_hot_path_loaded_compiled()  # else this would compare the interpreter with itself
     copy = tmp_path / "fusion"
     copy.mkdir()
     for path in FUSION_DIR.glob("*.py"):
