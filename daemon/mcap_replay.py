@@ -20,10 +20,10 @@ from pathlib import Path
 from daemon.config import Config, config_from_dict
 from daemon.exit_codes import EX_CANTCREAT, EX_DATAERR
 from daemon.mcap_read import read_recording
+from daemon.messages import parse_set_pose
 from daemon.navcore import NavCore, make_core
 from daemon.pose_json import encode_pose
 from daemon.sample_codec import decode_sample
-from daemon.zenoh_io import parse_set_pose
 from fusion.measurements import Estimate
 
 

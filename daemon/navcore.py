@@ -19,7 +19,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 from daemon.config import Config
-from daemon.zenoh_io import SetPose
+from daemon.messages import SetPose
 from fusion.measurements import Estimate, ImuSample, NavState, WheelSample, YawGyroSample
 
 log = logging.getLogger(__name__)

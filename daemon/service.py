@@ -44,12 +44,12 @@ from typing import Any, Protocol
 
 import fusion
 from daemon.config import Config
+from daemon.messages import SetPose
 from daemon.navcore import Sample, make_core
 from daemon.notify import Notifier
 from daemon.pose_json import encode_pose
 from daemon.sample_codec import encode_sample
 from daemon.thread_names import name_this_thread
-from daemon.zenoh_io import SetPose
 from fusion.measurements import Estimate, NavState, WheelSample, YawGyroSample
 
 log = logging.getLogger(__name__)

@@ -85,7 +85,7 @@ def test_same_input_same_output() -> None:
 
 
 def test_set_pose_position_and_heading_reach_the_published_pose() -> None:
-    from daemon.zenoh_io import SetPose
+    from daemon.messages import SetPose
 
     core = NavCore(_cfg(0.0), make_pipeline(_cfg(0.0)))
     assert core.set_pose(SetPose(latitude_deg=1.35, longitude_deg=103.7, height_m=12.0,

@@ -18,15 +18,10 @@ import pytest
 
 zenoh = pytest.importorskip("zenoh")
 
+from daemon.messages import SetPose, parse_set_pose  # noqa: E402
 from daemon.pose_json import decode_pose, encode_pose, estimate_from_pose, pose_dict  # noqa: E402
 from daemon.ros2_cdr import odometry_cdr  # noqa: E402
-from daemon.zenoh_io import (  # noqa: E402
-    NavZenoh,
-    SetPose,
-    open_session,
-    parse_set_pose,
-    status_from_reply,
-)
+from daemon.zenoh_io import NavZenoh, open_session, status_from_reply  # noqa: E402
 from fusion.measurements import Estimate, NavState  # noqa: E402
 from fusion.rotation import euler_to_quat  # noqa: E402
 
