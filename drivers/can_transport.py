@@ -198,12 +198,14 @@ class WheelReader:
                 self.clock.reset()
             t = self.clock.stamp(index, host_last)
         k = 2.0 * math.pi * self.clock.rate_hz / self.ticks_per_rev
+        mod = self.codec.tick_modulus
         out = []
         for ti, r in zip(t, readings, strict=True):
             if r.valid:
-                out.append(WheelSample(ti, r.left_delta * k, r.right_delta * k, True))
+                out.append(WheelSample(ti, r.left_delta * k, r.right_delta * k, True,
+                                       r.left_ticks, r.right_ticks, mod))
             else:
-                out.append(WheelSample(ti, 0.0, 0.0, False))
+                out.append(WheelSample(ti, 0.0, 0.0, False, r.left_ticks, r.right_ticks, mod))
         self.health_counters.samples(host_last, len(out))
         return out
 

@@ -49,12 +49,18 @@ class WheelSample:
     """Rear-wheel angular speeds in rad/s (positive rolling forward), from the encoder ticks.
 
     ``valid`` is false when either wheel's delta could not be formed (counter gap, invalid bit).
+    ``left_ticks``, ``right_ticks``: the encoders' raw cumulative counters as the frame carried
+    them (modulo ``tick_modulus``; -1 and 0 where the source has none, e.g. a dataset). They
+    survive a restart of the daemon, so the distance driven while it was down can be recovered.
     """
 
     t: float
     left_rad_s: float
     right_rad_s: float
     valid: bool = True
+    left_ticks: int = -1
+    right_ticks: int = -1
+    tick_modulus: int = 0
 
 
 class NavState(StrEnum):
