@@ -52,6 +52,8 @@ class VehicleGeometry:
     imu_right_m: float = 0.0
     imu_down_m: float = -1.5
     ticks_per_rev: int = 2048
+    # The fastest the truck can go (m/s): a wheel speed beyond it is no measurement.
+    max_speed_mps: float = 45.0
 
 
 @dataclass(slots=True)
@@ -59,7 +61,8 @@ class SensorSpecs:
     """Datasheet figures the filter may use (one-sigma, continuous-time densities).
 
     Gyro angle random walk in deg/sqrt(h), bias (in-run stability) in deg/h; accelerometer
-    velocity random walk in m/s/sqrt(h), bias in m/s²; rates in Hz.
+    velocity random walk in m/s/sqrt(h), bias in m/s²; rates in Hz. The ranges (full scale,
+    each axis) bound what a device can measure: a value beyond one is not a measurement.
     """
 
     imu_rate_hz: float = 200.0
@@ -79,6 +82,11 @@ class SensorSpecs:
     accel_bias_drift_mps2: float = 0.002
     accel_bias_drift_tau_s: float = 300.0
     wheel_radius_lr_rel_std: float = 0.001
+    # Measurement ranges: the DMARS frame's full scale (int16 counts of 90/2^15 deg/s and
+    # 19.6/2^15 m/s^2) and the DSP-3000 family's documented +-375 deg/s.
+    gyro_range_deg_s: float = 90.0
+    accel_range_mps2: float = 19.6
+    yaw_gyro_range_deg_s: float = 375.0
 
 
 @dataclass(slots=True)
