@@ -7,8 +7,8 @@ multiply-add, which the interpreter never does) and the same math functions, so 
 do not change by a bit.
 
 After a successful build a record of the compiled sources' SHA-256 is written next to the
-compiled modules; ``fusion/__init__.py`` refuses a compiled module whose source has changed
-since (an editable install keeps them next to the ``.py`` files, and Python loads them first).
+compiled modules; ``fusion/__init__.py`` loads the sources instead when one has changed since
+(an editable install keeps them next to the ``.py`` files, and Python loads them first).
 ``AIDED_INS_NO_COMPILE=1`` installs the plain sources (no C compiler needed; about half the
 speed; the daemon says so in its log).
 """
@@ -21,7 +21,12 @@ from pathlib import Path
 from setuptools import setup
 from setuptools.command.build_ext import build_ext
 
-COMPILED = ["fusion/strapdown.py", "fusion/pipeline.py", "fusion/odometry.py"]
+# The per-sample path: everything a replay calls for each sample (compiled modules call each
+# other natively; numpy-heavy modules used a few times a second are left interpreted).
+HOT_PATH = ("rotation", "earth", "strapdown", "odometry", "counters", "pose", "pipeline_config",
+            "horizon", "aid_wheels", "aid_heading", "navfilter", "predictor", "start",
+            "pipeline", "replay")
+COMPILED = [f"fusion/{name}.py" for name in HOT_PATH]
 HERE = Path(__file__).parent
 
 

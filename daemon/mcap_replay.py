@@ -141,7 +141,7 @@ def run_replay_command(inputs: Sequence[Path], out: Path, quiet: bool = False) -
 
     from daemon.dataset_files import write_csv
     from fusion.dataset import POSES_COLUMNS
-    from fusion.pipeline import estimate_row
+    from fusion.pose import estimate_row
 
     try:
         result = replay_recording(inputs)

@@ -22,17 +22,15 @@ from __future__ import annotations
 import math
 import struct
 
-import numpy as np
-
 from fusion.measurements import Estimate
-from fusion.rotation import quat_multiply, quat_to_dcm
+from fusion.rotation import quat_mul, quat_to_dcm
 
 ENCAPSULATION_CDR_LE = b"\x00\x01\x00\x00"
 
 # NED -> ENU and FRD -> FLU are both a rotation of pi about the axis halfway between x and y
 # (ENU) or about x (FLU); as quaternions (w, x, y, z):
-_Q_ENU_FROM_NED = np.array([0.0, math.sqrt(0.5), math.sqrt(0.5), 0.0])
-_Q_FRD_FROM_FLU = np.array([0.0, 1.0, 0.0, 0.0])
+_Q_ENU_FROM_NED = (0.0, math.sqrt(0.5), math.sqrt(0.5), 0.0)
+_Q_FRD_FROM_FLU = (0.0, 1.0, 0.0, 0.0)
 # Covariance reorder NED/RPY -> ENU/FLU: swap the first two axes of position and velocity.
 _POS_ENU = (1, 0, 2)
 
@@ -76,12 +74,14 @@ def odometry_cdr(est: Estimate, stamp_unix_s: float, frame_id: str = "odom",
     """The CDR bytes of a ``nav_msgs/Odometry`` for ``est`` stamped at ``stamp_unix_s`` (UTC)."""
     sec = math.floor(stamp_unix_s)
     nanosec = min(round((stamp_unix_s - sec) * 1e9), 999_999_999)
-    q_ned_frd = np.array([est.qw, est.qx, est.qy, est.qz])
-    q = quat_multiply(quat_multiply(_Q_ENU_FROM_NED, q_ned_frd), _Q_FRD_FROM_FLU)
+    q = quat_mul(*quat_mul(*_Q_ENU_FROM_NED, est.qw, est.qx, est.qy, est.qz), *_Q_FRD_FROM_FLU)
     if q[0] < 0:  # q and -q are the same rotation; send the one with w >= 0
-        q = -q
+        q = (-q[0], -q[1], -q[2], -q[3])
     # Body-frame velocity for the twist: FRD from NED, then FLU (negate y and z).
-    v_frd = quat_to_dcm(q_ned_frd).T @ np.array([est.vn, est.ve, est.vd])
+    c = quat_to_dcm(est.qw, est.qx, est.qy, est.qz)
+    v_frd = (c[0] * est.vn + c[3] * est.ve + c[6] * est.vd,
+             c[1] * est.vn + c[4] * est.ve + c[7] * est.vd,
+             c[2] * est.vn + c[5] * est.ve + c[8] * est.vd)
     pos_std = (est.std_north_m, est.std_east_m, est.std_down_m)
     vel_std = (est.std_vn, est.std_ve, est.std_vd)
     # Attitude standard deviations: roll about x, pitch about y, yaw about z, the same axes in

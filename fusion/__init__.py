@@ -1,22 +1,32 @@
 """Numerical core: MCRA, strapdown INS, filter, pipeline, simulator, metrics. No I/O, no clocks.
 
-The hot-path modules are compiled by mypyc at install time (``setup.py``). An editable install
-keeps each compiled module next to its source and Python loads the compiled one first, so a
-source edited since the build would silently not run: importing ``fusion`` refuses that.
+The per-sample modules are compiled by mypyc at install time (``setup.py``, ``COMPILED``). A
+compiled module is only used while it was built from its source as the source is now: an
+editable install keeps the compiled files next to the sources and Python would load them first,
+so after an edit the compiled code would silently not be what runs. When any compiled module is
+stale, all of them are loaded from their sources instead (one warning line: the compiled ones
+call each other natively, so one stale module taints the group) until the next
+``pip install -e .`` compiles them again.
 """
 
 from __future__ import annotations
 
 import hashlib
 import importlib
+import importlib.abc
 import importlib.machinery
-from collections.abc import Mapping
+import importlib.util
+import logging
+import sys
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from types import ModuleType
 
 _HERE = Path(__file__).parent
+log = logging.getLogger(__name__)
 
 
-def compiled_modules(directory: Path = _HERE) -> list[str]:
+def built_modules(directory: Path = _HERE) -> list[str]:
     """Names of the modules in ``directory`` that this interpreter would load compiled (none
     from plain source). ``pipeline.cpython-312-….so`` is not one of them under 3.11."""
     names = set()
@@ -28,21 +38,58 @@ def compiled_modules(directory: Path = _HERE) -> list[str]:
     return sorted(names)
 
 
-def check_build(directory: Path, record: Mapping[str, str]) -> None:
-    """Raise ImportError unless every compiled module in ``directory`` was built from its
-    source as it is now (``record``: SHA-256 per ``fusion/<name>.py``, written by setup.py
-    after the build)."""
-    for name in compiled_modules(directory):
+def stale_modules(directory: Path, record: Mapping[str, str]) -> list[str]:
+    """The compiled modules in ``directory`` not built from their source as it is now
+    (``record``: SHA-256 per ``fusion/<name>.py``, written by setup.py after the build).
+    Raises ImportError for a compiled module whose source is missing (nothing to fall back
+    on)."""
+    stale = []
+    for name in built_modules(directory):
         source = directory / f"{name}.py"
         if not source.exists():
             raise ImportError(f"{directory} holds a compiled {name} without its source {source}: "
                               "reinstall with `.venv/bin/pip install -e .`")
         if record.get(f"fusion/{name}.py") != hashlib.sha256(source.read_bytes()).hexdigest():
-            raise ImportError(
-                f"{source} has changed since it was compiled (or was compiled by another "
-                "build): rebuild with `.venv/bin/pip install -e .`, or delete "
-                f"{directory}/*.so and the fusion_native__mypyc*.so beside {directory.name}/ "
-                "to run the sources uncompiled")
+            stale.append(name)
+    return stale
+
+
+class _FromSource(importlib.abc.MetaPathFinder):
+    """Finds ``fusion.<name>`` in its ``.py`` file for the named modules, so a compiled file
+    beside it is not loaded."""
+
+    def __init__(self, directory: Path, names: Sequence[str]) -> None:
+        self.directory = directory
+        self.names = frozenset(names)
+
+    def find_spec(self, fullname: str, path: Sequence[str] | None = None,
+                  target: ModuleType | None = None) -> importlib.machinery.ModuleSpec | None:
+        package, _, name = fullname.rpartition(".")
+        if package != __name__ or name not in self.names:
+            return None
+        return importlib.util.spec_from_file_location(fullname, self.directory / f"{name}.py")
+
+
+_interpreted: list[str] = []
+
+
+def run_interpreted(reason: str = "") -> None:
+    """Load every compiled module of this package from its source from now on. Must come
+    before any of them is imported (the tests' ``--interpreted`` option calls it)."""
+    names = built_modules()
+    loaded = [n for n in names if f"{__name__}.{n}" in sys.modules]
+    if loaded:
+        raise RuntimeError(f"fusion modules already imported compiled: {', '.join(loaded)}")
+    if names and not _interpreted:
+        sys.meta_path.insert(0, _FromSource(_HERE, names))
+        _interpreted.extend(names)
+        if reason:
+            log.warning("fusion runs interpreted (about half the speed): %s", reason)
+
+
+def compiled_modules() -> list[str]:
+    """The modules of this package that run compiled."""
+    return [] if _interpreted else built_modules()
 
 
 def _record() -> dict[str, str]:
@@ -53,4 +100,7 @@ def _record() -> dict[str, str]:
     return sha256
 
 
-check_build(_HERE, _record())
+_stale = stale_modules(_HERE, _record())
+if _stale:
+    run_interpreted(f"{', '.join(f'fusion/{n}.py' for n in _stale)} changed since the build; "
+                    "`.venv/bin/pip install -e .` compiles them again")

@@ -36,7 +36,6 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from fusion import earth
 from fusion.dataset import SensorSpecs
 
 FloatArray = NDArray[np.float64]
@@ -239,9 +238,3 @@ class ErrorStateEkf:
     def inflate(self, dt: float) -> None:
         """Coast through a gap: grow the covariance as if ``dt`` passed with no dynamics."""
         self.P.flat[:: self.n + 1] += self.Q * dt
-
-
-def gravity_gradient(latitude_rad: float, height_m: float) -> float:
-    """∂g/∂down (1/s²): gravity grows downwards by about 2g/R (the unstable vertical channel)."""
-    g = float(earth.gravity_mps2(latitude_rad, height_m))
-    return 2.0 * g / (earth.A_M + height_m)

@@ -85,3 +85,20 @@ def compute_metrics(poses: NDArray[np.float64], truth: NDArray[np.float64]) -> M
         distance_m=distance,
         final_percent_of_distance=100.0 * final / distance if distance > 0 else float("nan"),
     )
+
+
+def consistency(poses: NDArray[np.float64], truth: NDArray[np.float64]) -> dict[str, float]:
+    """Fraction of the truth samples at which the true error lies inside three reported
+    standard deviations, per position, velocity and heading component (poses.csv layout)."""
+    start, end = max(poses[0, 0], truth[0, 0]), min(poses[-1, 0], truth[-1, 0])
+    ref = truth[(truth[:, 0] >= start) & (truth[:, 0] <= end)]
+    est = interpolate_to(ref[:, 0], poses)
+    out: dict[str, float] = {}
+    for name, col, std_col in (("north", 1, 10), ("east", 2, 11), ("down", 3, 12),
+                               ("vn", 4, 13), ("ve", 5, 14), ("vd", 6, 15)):
+        std = np.interp(ref[:, 0], poses[:, 0], poses[:, std_col])
+        out[name] = float(np.mean(np.abs(est[:, col] - ref[:, col]) <= 3.0 * std))
+    err = (est[:, 9] - ref[:, 9] + 180.0) % 360.0 - 180.0
+    std = np.interp(ref[:, 0], poses[:, 0], poses[:, 18])
+    out["heading"] = float(np.mean(np.abs(err) <= 3.0 * std))
+    return out

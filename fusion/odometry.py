@@ -11,6 +11,11 @@ faster one), and at a point ``p`` forward and ``q`` right of the axle centre
 :func:`imu_velocity` adds the full lever arm ``ω_b × r`` (roll and pitch rates from the gyros,
 height of the IMU above the axle): the rear-axle centre of a vehicle that does not slip or
 leave the road moves only along the vehicle's x axis.
+
+Compiled with mypyc at install (``setup.py``): its classes cannot be subclassed or given new
+attributes from interpreted code, and replacing one of its functions at run time (a test's
+monkeypatch) does not change the compiled modules that call it. Edited, it runs interpreted
+until the next install (``fusion/__init__.py``).
 """
 
 from __future__ import annotations

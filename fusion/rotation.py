@@ -1,98 +1,81 @@
-"""Rotations: quaternions (w, x, y, z; body -> NED), direction cosine matrices, ZYX Euler angles.
+"""Rotations in scalar float math: quaternions (w, x, y, z), direction cosines, ZYX Euler angles.
 
-Euler angles follow the map: yaw (gamma), pitch (beta), roll (theta), applied Z then Y then X;
-C_b^n = Rz(yaw) @ Ry(pitch) @ Rx(roll). Array functions take shape (..., 4) or (..., 3).
+The one home of the rotation helpers the filter uses (compiled with mypyc: calls between the
+compiled modules are native, and a tuple of floats comes back unboxed). Conventions as the map
+gives them: a quaternion or DCM rotates body (FRD) into navigation (NED) axes, ``C_bⁿ`` row by
+row; Euler angles yaw γ, pitch β, roll θ applied Z, then Y, then X.
+
+Compiled with mypyc at install (``setup.py``): its classes cannot be subclassed or given new
+attributes from interpreted code, and replacing one of its functions at run time (a test's
+monkeypatch) does not change the compiled modules that call it. Edited, it runs interpreted
+until the next install (``fusion/__init__.py``).
 """
 
 from __future__ import annotations
 
-import numpy as np
-from numpy.typing import NDArray
+import math
 
-Array = NDArray[np.float64]
-
-
-def wrap_angle_rad(angle: Array | float) -> Array:
-    """Wrap to [-pi, pi)."""
-    return np.asarray((np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi)
+Quat = tuple[float, float, float, float]
+Vec3 = tuple[float, float, float]
+Dcm = tuple[float, float, float, float, float, float, float, float, float]
 
 
-def skew(v: Array) -> Array:
-    """The cross-product matrix: skew(a) @ b == cross(a, b)."""
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+def quat_mul(aw: float, ax: float, ay: float, az: float,
+             bw: float, bx: float, by: float, bz: float) -> Quat:
+    """The Hamilton product a ⊗ b (apply b first, then a)."""
+    return (aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw)
 
 
-def euler_to_dcm(roll_rad: float, pitch_rad: float, yaw_rad: float) -> Array:
-    """C_b^n from ZYX Euler angles."""
-    cr, sr = np.cos(roll_rad), np.sin(roll_rad)
-    cp, sp = np.cos(pitch_rad), np.sin(pitch_rad)
-    cy, sy = np.cos(yaw_rad), np.sin(yaw_rad)
-    return np.array([
-        [cp * cy, -cr * sy + sr * sp * cy, sr * sy + cr * sp * cy],
-        [cp * sy, cr * cy + sr * sp * sy, -sr * cy + cr * sp * sy],
-        [-sp, sr * cp, cr * cp],
-    ])
+def quat_normalized(w: float, x: float, y: float, z: float) -> Quat:
+    n = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+    return w * n, x * n, y * n, z * n
 
 
-def dcm_to_euler(c: Array) -> tuple[float, float, float]:
-    """Roll, pitch, yaw (rad) from C_b^n."""
-    roll = float(np.arctan2(c[2, 1], c[2, 2]))
-    pitch = float(-np.arcsin(np.clip(c[2, 0], -1.0, 1.0)))
-    yaw = float(np.arctan2(c[1, 0], c[0, 0]))
+def quat_to_dcm(qw: float, qx: float, qy: float, qz: float) -> Dcm:
+    """C_bⁿ row by row (c00, c01, ..., c22) from a unit quaternion."""
+    return (1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy - qw * qz), 2.0 * (qx * qz + qw * qy),
+            2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz), 2.0 * (qy * qz - qw * qx),
+            2.0 * (qx * qz - qw * qy), 2.0 * (qy * qz + qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy))
+
+
+def rotvec_quat(x: float, y: float, z: float) -> Quat:
+    """Quaternion of a rotation vector; a series below 0.01 rad (exact to rounding there)."""
+    a2 = x * x + y * y + z * z
+    if a2 < 1e-4:
+        c = 1.0 - a2 / 8.0 + a2 * a2 / 384.0
+        k = 0.5 - a2 / 48.0 + a2 * a2 / 3840.0
+    else:
+        a = math.sqrt(a2)
+        c = math.cos(0.5 * a)
+        k = math.sin(0.5 * a) / a
+    return c, x * k, y * k, z * k
+
+
+def quat_euler(qw: float, qx: float, qy: float, qz: float) -> Vec3:
+    """Roll, pitch, yaw (rad, ZYX) of a unit quaternion."""
+    roll = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
+    s = 2.0 * (qw * qy - qz * qx)
+    pitch = math.asin(1.0 if s > 1.0 else -1.0 if s < -1.0 else s)
+    yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
     return roll, pitch, yaw
 
 
-def euler_to_quat(roll_rad: Array | float, pitch_rad: Array | float, yaw_rad: Array | float
-                  ) -> Array:
-    """Quaternion(s) (w, x, y, z) from ZYX Euler angles; broadcasts over arrays."""
-    hr, hp, hy = np.asarray(roll_rad) / 2, np.asarray(pitch_rad) / 2, np.asarray(yaw_rad) / 2
-    cr, sr, cp, sp, cy, sy = np.cos(hr), np.sin(hr), np.cos(hp), np.sin(hp), np.cos(hy), np.sin(hy)
-    return np.stack([
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-    ], axis=-1)
+def euler_quat(roll: float, pitch: float, yaw: float) -> Quat:
+    """Unit quaternion of ZYX Euler angles (rad)."""
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
 
 
-def quat_to_euler(q: Array) -> tuple[Array, Array, Array]:
-    """Roll, pitch, yaw (rad) from quaternion(s) (..., 4)."""
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return roll, pitch, yaw
-
-
-def quat_multiply(a: Array, b: Array) -> Array:
-    """Hamilton product a * b (apply b first, then a, for body -> nav composition)."""
-    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    return np.stack([
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    ], axis=-1)
-
-
-def quat_from_rotvec(v: Array) -> Array:
-    """Quaternion of a rotation vector (axis times angle, rad), shape (..., 3) -> (..., 4)."""
-    v = np.asarray(v, dtype=np.float64)
-    angle = np.linalg.norm(v, axis=-1, keepdims=True)
-    half = angle / 2
-    # sin(x/2)/x by its series near zero, so tiny rotations stay exact.
-    small = angle < 1e-8
-    safe = np.where(small, 1.0, angle)
-    k = np.where(small, 0.5 - angle**2 / 48.0, np.sin(half) / safe)
-    return np.concatenate([np.cos(half), v * k], axis=-1)
-
-
-def quat_to_dcm(q: Array) -> Array:
-    """C_b^n (..., 3, 3) from unit quaternion(s) (..., 4)."""
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
-    ], axis=-2)
+def sculling_dv(dtx: float, dty: float, dtz: float, dvx: float, dvy: float, dvz: float
+                ) -> Vec3:
+    """A velocity increment with the rotation correction ½ Δθ × Δv (the body turned by Δθ
+    while the specific force acted over the interval)."""
+    return (dvx + 0.5 * (dty * dvz - dtz * dvy),
+            dvy + 0.5 * (dtz * dvx - dtx * dvz),
+            dvz + 0.5 * (dtx * dvy - dty * dvx))

@@ -12,7 +12,7 @@ Conventions (the INS developer relies on these):
   gravity along the local ellipsoid normal of the IMU point). Angular rate
   w_ib = w_nb + C_n^b (w_ie + w_en).
 - Truth is the IMU point: geodetic position, then tangent-plane NED about the origin
-  (:func:`fusion.earth.geodetic_to_ned`); velocity in the IMU point's own local NED; attitude
+  (:func:`fusion.sim_earth.geodetic_to_ned`); velocity in the IMU point's own local NED; attitude
   body -> the IMU point's local NED.
 - Wheels: the road-contact points of the rear wheels sit at -/+ track/2 along body y from O;
   each encoder turns by (distance its contact point rolls along body x) / (its true radius).
@@ -25,7 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from fusion.dataset import FloatArray, Origin, VehicleGeometry
-from fusion.earth import OMEGA_IE_RAD_S, geodetic_to_ned, gravity_mps2, radii_m
+from fusion.earth import OMEGA_IE_RAD_S
+from fusion.sim_earth import geodetic_to_ned, gravity_mps2, radii_m
 from fusion.sim_trajectory import Trajectory, dcm_from_euler, evaluate
 
 _GL_NODES = np.array([0.5 - np.sqrt(0.15), 0.5, 0.5 + np.sqrt(0.15)])

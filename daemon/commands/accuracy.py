@@ -37,8 +37,9 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from daemon.progress import Progress
-    from fusion.metrics import compute_metrics
-    from fusion.pipeline import PipelineConfig, consistency, replay
+    from fusion.metrics import compute_metrics, consistency
+    from fusion.pipeline import PipelineConfig
+    from fusion.replay import replay
     from fusion.sim import SCENARIOS, simulate
 
     if args.scenario not in SCENARIOS or args.seeds < 1:

@@ -37,7 +37,8 @@ def run(args: argparse.Namespace) -> int:
     from daemon.dataset_files import DatasetError, read_dataset, write_csv
     from daemon.progress import Progress
     from fusion.dataset import POSES_COLUMNS
-    from fusion.pipeline import PipelineConfig, replay
+    from fusion.pipeline import PipelineConfig
+    from fusion.replay import replay
 
     try:
         dataset = read_dataset(args.dataset)
@@ -49,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     events = len(dataset.imu) + len(dataset.wheels) + len(dataset.yaw_gyro)
     progress = Progress(f"replay {args.mode}", float(events), enabled=not args.quiet)
     try:
-        poses, pipe = replay(dataset, config, progress)
+        poses, pipe = replay(dataset, config, progress.update)
     except ValueError as exc:
         print(f"aided-ins replay: {args.dataset}: {exc}", file=sys.stderr)
         return EX_DATAERR

@@ -23,7 +23,7 @@ from daemon.pose_json import decode_pose, encode_pose, estimate_from_pose, pose_
 from daemon.ros2_cdr import odometry_cdr  # noqa: E402
 from daemon.zenoh_io import NavZenoh, open_session, status_from_reply  # noqa: E402
 from fusion.measurements import Estimate, NavState  # noqa: E402
-from fusion.rotation import euler_to_quat  # noqa: E402
+from tests.fusion.oracles import euler_to_quat  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -105,7 +105,7 @@ def test_odometry_cdr_layout_and_frames() -> None:
 def test_odometry_cdr_rotation_is_consistent() -> None:
     # Whatever the attitude, the ENU/FLU quaternion must rotate body forward onto the NED
     # forward direction re-expressed in ENU.
-    from fusion.rotation import quat_to_dcm
+    from tests.fusion.oracles import quat_to_dcm
     for yaw in (-170.0, -45.0, 0.0, 60.0, 135.0):
         est = make_estimate(yaw_deg=yaw)
         body = odometry_cdr(est, 0.0)[4:]

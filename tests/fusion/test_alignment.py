@@ -7,9 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from fusion import earth
-from fusion.alignment import Aligner, align_stationary
-from fusion.strapdown import euler_quat, gravity, quat_to_dcm
+from fusion.earth import gravity
+from fusion.rotation import euler_quat, quat_to_dcm
+from fusion.start import Aligner, AlignmentResult
+from tests.fusion.oracles import earth_rate_ned
 
 LAT = math.radians(1.3483)
 
@@ -18,12 +19,19 @@ def _stationary_imu(roll: float, pitch: float, yaw: float, bias: np.ndarray, n: 
                     seed: int) -> np.ndarray:
     c = np.array(quat_to_dcm(*euler_quat(roll, pitch, yaw))).reshape(3, 3)
     f = c.T @ np.array([0.0, 0.0, -gravity(math.sin(LAT), -20.0)])
-    w = c.T @ earth.earth_rate_ned(LAT) + bias
+    w = c.T @ earth_rate_ned(LAT) + bias
     rng = np.random.default_rng(seed)
     t = np.arange(n) * 0.005
     acc = f + rng.normal(0.0, 0.02, (n, 3))
     gyr = w + rng.normal(0.0, 4e-4, (n, 3))
     return np.column_stack([t, acc, gyr])
+
+
+def align_stationary(imu: np.ndarray, latitude_rad: float, yaw_rad: float) -> AlignmentResult:
+    aligner = Aligner()
+    for r in imu.tolist():
+        aligner.add(r[1], r[2], r[3], r[4], r[5], r[6])
+    return aligner.solve(latitude_rad, yaw_rad)
 
 
 def test_tilted_truck_roll_pitch_and_gyro_bias() -> None:

@@ -13,7 +13,9 @@ import pytest
 from fusion.dataset import Dataset, FloatArray
 from fusion.measurements import ImuSample, NavState, WheelSample, YawGyroSample
 from fusion.metrics import compute_metrics
-from fusion.pipeline import PassThrough, Pipeline, PipelineConfig, estimate_row, replay
+from fusion.pipeline import PassThrough, Pipeline, PipelineConfig
+from fusion.pose import estimate_row
+from fusion.replay import replay
 from fusion.sim import SensorErrors, SimRun, SlipEpisode, simulate
 
 END_S = 110.0  # 60 s alignment and 50 s of the loop keep the tests quick
@@ -118,13 +120,13 @@ def test_output_predictor_agrees_with_the_delayed_filter(short: Dataset, mcra: b
     published: dict[int, tuple[float, ...]] = {}
     filtered: dict[int, tuple[float, ...]] = {}
     for r in _imu_rows(pipe, ds):
-        j_before = pipe._j
+        j_before = pipe.filter_index
         est = pipe.push_imu(ImuSample(*r))
         if est is not None:
-            published[pipe._k] = (est.vn, est.ve, est.vd, est.yaw_rad)
-        if pipe.nav is not None and pipe._j != j_before:
+            published[pipe.imu_index] = (est.vn, est.ve, est.vd, est.yaw_rad)
+        if pipe.nav is not None and pipe.filter_index != j_before:
             nav = pipe.nav
-            filtered[pipe._j] = (nav.vn, nav.ve, nav.vd, nav.euler()[2])
+            filtered[pipe.filter_index] = (nav.vn, nav.ve, nav.vd, nav.euler()[2])
     common = sorted(set(published) & set(filtered))
     assert len(common) > 3000
     diff = np.array([np.subtract(published[k], filtered[k]) for k in common])
@@ -246,14 +248,14 @@ def test_predictor_over_the_mcra_horizon_is_exact_on_clean_data(run: SimRun) -> 
     published: dict[int, tuple[float, ...]] = {}
     diffs = []
     for r in imu.tolist():
-        j_before = pipe._j
+        j_before = pipe.filter_index
         est = pipe.push_imu(ImuSample(*r))
         if est is not None:
-            published[pipe._k] = (est.vn, est.ve, est.vd, est.north_m, est.yaw_rad)
+            published[pipe.imu_index] = (est.vn, est.ve, est.vd, est.north_m, est.yaw_rad)
         nav = pipe.nav
-        if nav is not None and pipe._j != j_before and pipe._j in published:
-            p = published[pipe._j]
-            north = pipe._frame.ned(nav.lat, nav.lon, nav.h)[0]
+        if nav is not None and pipe.filter_index != j_before and pipe.filter_index in published:
+            p = published[pipe.filter_index]
+            north = pipe.frame.ned(nav.lat, nav.lon, nav.h)[0]
             diffs.append((p[0] - nav.vn, p[1] - nav.ve, p[2] - nav.vd, p[3] - north,
                           math.remainder(p[4] - nav.euler()[2], 2 * math.pi)))
     d = np.abs(np.array(diffs))

@@ -232,7 +232,8 @@ def test_trajectory_must_start_stationary() -> None:
 def test_parked_imu_senses_gravity_and_earth_rate_in_truth_attitude() -> None:
     """What an alignment relies on: at rest, f = -C_n^b g and w = C_n^b w_ie (at the truth
     attitude and latitude), so roll and pitch come from f and heading from gyrocompassing."""
-    from fusion.earth import OMEGA_IE_RAD_S, gravity_mps2
+    from fusion.earth import OMEGA_IE_RAD_S
+    from fusion.sim_earth import gravity_mps2
 
     run = simulate("stationary", seed=1, errors=SensorErrors.none(), duration_s=5.0)
     truth = run.dataset.truth

@@ -14,8 +14,9 @@ import math
 import numpy as np
 import pytest
 
-from fusion.earth import OMEGA_IE_RAD_S, geodetic_to_ned, gravity_mps2, radii_m
+from fusion.earth import OMEGA_IE_RAD_S
 from fusion.sim import SensorErrors, simulate
+from fusion.sim_earth import geodetic_to_ned, gravity_mps2, radii_m
 
 Quat = tuple[float, float, float, float]
 

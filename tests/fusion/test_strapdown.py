@@ -7,17 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from fusion import earth, rotation
-from fusion.strapdown import (
-    LocalFrame,
-    Strapdown,
-    euler_quat,
-    gravity,
-    quat_euler,
-    quat_to_dcm,
-    radii,
-    rotvec_quat,
-)
+from fusion import sim_earth
+from fusion.earth import LocalFrame, gravity, radii
+from fusion.rotation import euler_quat, quat_euler, quat_to_dcm, rotvec_quat
+from fusion.strapdown import Strapdown
+from tests.fusion import oracles as rotation
+from tests.fusion.oracles import earth_rate_ned
 
 LAT = math.radians(1.3483)
 LON = math.radians(103.6831)
@@ -26,15 +21,16 @@ H = -20.0
 
 def _body_earth_rate(q: tuple[float, float, float, float], lat: float) -> tuple[float, ...]:
     c = np.array(quat_to_dcm(*q)).reshape(3, 3)
-    return tuple(c.T @ earth.earth_rate_ned(lat))
+    return tuple(c.T @ earth_rate_ned(lat))
 
 
 def test_scalar_helpers_match_numpy_earth_model() -> None:
     for lat in (0.0, 0.4, -1.1):
         s = math.sin(lat)
-        assert gravity(s, 120.0) == pytest.approx(float(earth.gravity_mps2(lat, 120.0)), rel=1e-14)
+        g = float(sim_earth.gravity_mps2(lat, 120.0))
+        assert gravity(s, 120.0) == pytest.approx(g, rel=1e-14)
         rm, rn = radii(s)
-        erm, ern = earth.radii_m(lat)
+        erm, ern = sim_earth.radii_m(lat)
         assert rm == pytest.approx(float(erm), rel=1e-14)
         assert rn == pytest.approx(float(ern), rel=1e-14)
     q = euler_quat(0.1, -0.2, 2.5)
@@ -48,7 +44,7 @@ def test_scalar_helpers_match_numpy_earth_model() -> None:
 def test_local_frame_matches_earth_model_and_inverts() -> None:
     frame = LocalFrame(LAT, LON, H)
     lat, lon, h = LAT + 1e-4, LON - 2e-4, H + 30.0
-    expected = earth.geodetic_to_ned(lat, lon, h, LAT, LON, H)
+    expected = sim_earth.geodetic_to_ned(lat, lon, h, LAT, LON, H)
     assert np.allclose(frame.ned(lat, lon, h), expected, atol=1e-6)
     back = frame.geodetic(*frame.ned(lat, lon, h))
     assert back == pytest.approx((lat, lon, h), abs=1e-11)
@@ -88,7 +84,7 @@ def test_constant_rotation_is_coning_free_and_exact() -> None:
     wb = np.array([0.3, -0.5, 0.8])
     g = gravity(math.sin(LAT), H)
     nav = Strapdown(q0, (0.0, 0.0, 0.0), LAT, LON, H)
-    wie = earth.earth_rate_ned(LAT)
+    wie = earth_rate_ned(LAT)
     dt, steps = 0.005, 2000
 
     def truth_q(t: float) -> np.ndarray:

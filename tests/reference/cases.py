@@ -51,7 +51,8 @@ def one_hz(poses: FloatArray) -> FloatArray:
 
 def replay_case(case: Case, dataset: Dataset) -> FloatArray:
     """The case's poses (POSES_COLUMNS, degrees) at 1 Hz."""
-    from fusion.pipeline import PipelineConfig, replay
+    from fusion.pipeline import PipelineConfig
+    from fusion.replay import replay
 
     poses, _ = replay(dataset, PipelineConfig.from_meta(dataset.meta, case.mode, case.mcra))
     return one_hz(poses)

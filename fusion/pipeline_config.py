@@ -1,0 +1,76 @@
+"""Everything the fusion pipeline is configured with (the daemon and replay fill it in).
+
+Compiled with mypyc at install (``setup.py``): its classes cannot be subclassed or given new
+attributes from interpreted code, and replacing one of its functions at run time (a test's
+monkeypatch) does not change the compiled modules that call it. Edited, it runs interpreted
+until the next install (``fusion/__init__.py``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from fusion.dataset import DatasetMeta, VehicleGeometry
+from fusion.ekf import FilterParams
+from fusion.mcra import McraParams
+
+
+@dataclass(slots=True)
+class PipelineConfig:
+    """Everything the pipeline needs; :meth:`from_meta` fills it from a dataset's meta.toml."""
+
+    filter: FilterParams = field(default_factory=FilterParams)
+    vehicle: VehicleGeometry = field(default_factory=VehicleGeometry)
+    origin_latitude_deg: float = 1.3483
+    origin_longitude_deg: float = 103.6831
+    origin_height_m: float = -20.0
+    initial_heading_deg: float = 0.0
+    # Stationary alignment span (s, sample time). None: ``alignment_duration_s`` from the
+    # first IMU sample.
+    alignment_start_s: float | None = None
+    alignment_end_s: float | None = None
+    alignment_duration_s: float = 30.0
+    imu_rate_hz: float = 200.0
+    mcra: bool = True
+    mcra_params: McraParams = field(default_factory=McraParams)
+    free: bool = False  # free-running INS after alignment (no aiding at all)
+    reorder_window_s: float = 0.05
+    # Covariance propagated every ``cov_every`` IMU samples; aiding fused every
+    # ``update_every`` wheel samples (averaged), see DESIGN 4.4 and the module docstring.
+    cov_every: int = 20
+    update_every: int = 10
+    # An IMU interval longer than this is a gap (counted, coasted through).
+    max_gap_s: float = 0.05
+    # The predictor is re-based on the filter every this many filter steps, and after every
+    # update (re-basing later only means pre-integrating a little longer).
+    rebase_every: int = 10
+    # Gain of the running mean square of the predictor's difference from the filter (per
+    # re-base, ~20-40 per second).
+    predictor_var_gain: float = 0.01
+    std_every_s: float = 0.1
+    # A KVH sample older than this at update time does not aid the heading.
+    yaw_stale_s: float = 0.2
+    # No aiding fused for this long while navigating: state DEGRADED.
+    degraded_after_s: float = 1.0
+    # Stationary detection for ZUPT (extended mode): wheel speed and body rate below these.
+    zupt_speed_mps: float = 0.01
+    zupt_rate_rad_s: float = 0.02
+    # Encoder speeds are averages over the last wheel interval: their time is this much earlier.
+    wheel_time_offset_s: float = 0.005
+
+    @classmethod
+    def from_meta(cls, meta: DatasetMeta, mode: str = "paper", mcra: bool = True,
+                  free: bool = False) -> PipelineConfig:
+        return cls(
+            filter=FilterParams.from_specs(meta.sensors, mode),
+            vehicle=meta.vehicle,
+            origin_latitude_deg=meta.origin.latitude_deg,
+            origin_longitude_deg=meta.origin.longitude_deg,
+            origin_height_m=meta.origin.height_m,
+            initial_heading_deg=meta.initial_heading_deg,
+            alignment_start_s=meta.alignment_start_s,
+            alignment_end_s=meta.alignment_end_s if meta.alignment_end_s > 0 else None,
+            imu_rate_hz=meta.sensors.imu_rate_hz,
+            mcra=mcra,
+            free=free,
+        )
