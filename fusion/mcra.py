@@ -78,7 +78,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import signal
+
+from fusion.iir import butter2_lowpass, filter_rows, steady_state
 
 log = logging.getLogger(__name__)
 
@@ -195,14 +196,9 @@ class Mcra:
         # Bins below the cut-off keep gain one (the first _kc bins).
         self._kc = int(np.count_nonzero(self.frequencies_hz < p.low_cut_hz)) \
             if p.low_cut_hz > 0 else 0
-        if p.low_cut_hz > 0:
-            self._ba: tuple[FloatArray, FloatArray] | None = signal.butter(
-                2, p.low_cut_hz, btype="low", fs=rate_hz)
-            self._zi0: FloatArray = signal.lfilter_zi(*self._ba)
-        else:
-            self._ba = None
-            self._zi0 = np.zeros(2)
-        self._zi: FloatArray | None = None
+        # The baseline low-pass and its state (z1 of each channel, then z2 of each).
+        self._iir = butter2_lowpass(p.low_cut_hz, rate_hz) if p.low_cut_hz > 0 else None
+        self._zi: list[float] | None = None
 
         c, kb = channels, self.bins
         self._acc: FloatArray = np.zeros((m, c))     # the hop block being filled (rows = samples)
@@ -417,14 +413,15 @@ class Mcra:
         resid = np.zeros((self.channels, rows.shape[0]))
         if real:
             block = rows[:real]
-            if self._ba is not None:
+            if self._iir is not None:
+                c = self.channels
                 if self._zi is None:  # steady state on the mean of the first hop (not on
                     # one noisy sample, whose offset would decay through the first frames)
-                    first = block[:min(real, self.params.hop)].mean(axis=0)
-                    self._zi = self._zi0[:, None] * first[None, :]
-                base, self._zi = signal.lfilter(self._ba[0], self._ba[1], block, axis=0,
-                                                zi=self._zi)
-                np.subtract(block.T, base.T, out=resid[:, :real])
+                    first = block[:min(real, self.params.hop)].mean(axis=0).tolist()
+                    z1, z2 = steady_state(self._iir)
+                    self._zi = [z1 * v for v in first] + [z2 * v for v in first]
+                base = np.array(filter_rows(self._iir, block.ravel().tolist(), c, self._zi))
+                np.subtract(block.T, base.reshape(real, c).T, out=resid[:, :real])
             else:
                 resid[:, :real] = block.T
         return resid
