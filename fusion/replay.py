@@ -72,3 +72,14 @@ def replay(dataset: Dataset, config: PipelineConfig,
     if not out:
         return np.empty((0, POSE_WIDTH)), pipe
     return np.frombuffer(out, dtype=np.float64).reshape(-1, POSE_WIDTH).copy(), pipe
+
+
+def on_grid(poses: FloatArray, rate_hz: float) -> FloatArray:
+    """The poses the daemon would publish at ``rate_hz``: the first at or after each tick of a
+    fixed grid (0: all of them)."""
+    if rate_hz <= 0.0 or poses.shape[0] == 0:
+        return poses
+    tick = np.floor(poses[:, 0] * rate_hz + 1e-6)
+    keep = np.ones(poses.shape[0], dtype=bool)
+    keep[1:] = tick[1:] != tick[:-1]
+    return poses[keep]

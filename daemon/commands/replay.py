@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
-from daemon.exit_codes import EX_CANTCREAT, EX_DATAERR
+from daemon.exit_codes import EX_CANTCREAT, EX_DATAERR, EX_USAGE
 
 NAME = "replay"
 HELP = "replay a dataset directory through the fusion pipeline and write OUT/poses.csv"
@@ -24,6 +25,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-mcra", action="store_true", help="fuse the raw accelerometers")
     parser.add_argument("--free", action="store_true",
                         help="free-running INS after alignment (no aiding)")
+    parser.add_argument("--pose-rate-hz", type=float, default=50.0, metavar="HZ",
+                        help="poses written per second, on the grid the daemon publishes on "
+                             "(default 50, the daemon's default zenoh.pose_rate_hz; 0: every "
+                             "IMU sample)")
     parser.add_argument("--quiet", action="store_true", help="no progress display")
 
 
@@ -38,10 +43,13 @@ def run(args: argparse.Namespace) -> int:
     from daemon.progress import Progress
     from fusion.dataset import POSES_COLUMNS
     from fusion.pipeline import PipelineConfig
-    from fusion.replay import replay
+    from fusion.replay import on_grid, replay
 
+    if not (args.pose_rate_hz >= 0.0 and math.isfinite(args.pose_rate_hz)):
+        print("aided-ins replay: --pose-rate-hz must be a number >= 0", file=sys.stderr)
+        return EX_USAGE
     try:
-        dataset = read_dataset(args.dataset)
+        dataset = read_dataset(args.dataset, truth=False)
     except DatasetError as exc:
         print(f"aided-ins replay: {exc}", file=sys.stderr)
         return EX_DATAERR
@@ -62,11 +70,11 @@ def run(args: argparse.Namespace) -> int:
         return EX_DATAERR
     try:
         args.out.mkdir(parents=True, exist_ok=True)
-        write_csv(args.out / "poses.csv", POSES_COLUMNS, poses)
+        write_csv(args.out / "poses.csv", POSES_COLUMNS, on_grid(poses, args.pose_rate_hz))
         (args.out / "counters.json").write_text(
             json.dumps(pipe.counters.as_dict(), indent=1) + "\n", encoding="utf-8")
     except OSError as exc:
         print(f"aided-ins replay: cannot write {args.out}: {exc}", file=sys.stderr)
         return EX_CANTCREAT
-    print(f"{args.out / 'poses.csv'}: {poses.shape[0]} poses")
+    print(f"{args.out / 'poses.csv'}: {on_grid(poses, args.pose_rate_hz).shape[0]} poses")
     return 0
