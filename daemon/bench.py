@@ -5,9 +5,14 @@ pseudo-terminals fed by one simulator run, the daemon (``aided-ins run``) on the
 generated configuration, and this process as a zenoh subscriber that collects the poses and
 status and compares the poses with the simulator's truth (:mod:`fusion.metrics`).
 
-Time: the fakes run ``speed`` times faster than real time from one shared start instant; the
-daemon is told the same factor and instant (``AIDED_INS_BENCH_SPEED`` / ``_EPOCH``, see
-:mod:`daemon.service`), so a pose's ``t_mono - epoch`` is simulator time.
+Order: the daemon first; once it says it is up (its liveliness token) the fakes start, all
+on one schedule that puts simulator time 0 at a shared host instant, the epoch (a fake that
+gets going late starts where the schedule is, like a device that was already running).
+
+Time: the fakes run ``speed`` times faster than real time; the daemon is told the same factor
+(``aided-ins run --bench-time-scale``, :class:`daemon.timescale.TimeScale`), and its sample
+times are host time times the factor, so a pose's ``t_mono - epoch × speed`` is simulator
+time, whichever daemon process published it.
 """
 
 from __future__ import annotations
@@ -95,7 +100,8 @@ class BenchOptions:
     ros2_odometry_key: str = ""
     # Alignment the daemon is told to do (simulator s); None: the scenario's stationary span.
     alignment_s: float | None = None
-    extra_env: dict[str, str] = field(default_factory=dict)
+    extra_env: dict[str, str] = field(default_factory=dict)  # e.g. NOTIFY_SOCKET
+    daemon_args: list[str] = field(default_factory=list)  # more `aided-ins run` options
 
 
 @dataclass(slots=True)
@@ -183,38 +189,47 @@ class Bench:
     def write_config(self) -> None:
         self.config_path.write_text(to_toml(self.config_dict()))
 
-    def start(self, timeout_s: float = 20.0) -> None:
-        """Simulate, start the daemon, subscribe, then start the fakes in step."""
+    def start(self, timeout_s: float = 60.0) -> None:
+        """Simulate, start the daemon, subscribe, wait until the daemon is up, then start the
+        fakes in step."""
         self.simulate()
         self.write_config()
         if self.opts.zenoh_mode == "client":
             from daemon.zenoh_io import open_session
 
             self._router = open_session("router", listen=[self.router_endpoint])
-        # The epoch is a little ahead: the daemon and the fakes are up by then.
-        self.epoch = time.monotonic() + 2.5
         try:
             self.start_daemon()
             self.subscribe()
-            for name in DEVICES:
-                self.start_fake(name)
-            if not self.wait_for(lambda: self.daemon_alive(), timeout_s):
-                raise RuntimeError(f"daemon did not come up; see {self.daemon_log}\n"
-                                   + self.daemon_log.read_text()[-2000:])
+            self.wait_daemon_up(timeout_s)
+            self.start_fakes()
         except BaseException:
             self.stop()
             raise
+
+    def wait_daemon_up(self, timeout_s: float = 60.0) -> None:
+        """Until the daemon's liveliness token is there (RuntimeError if it never comes)."""
+        if not self.wait_for(lambda: self.daemon_alive(), timeout_s):
+            raise RuntimeError(f"daemon did not come up; see {self.daemon_log}\n"
+                               + self.daemon_log.read_text()[-2000:])
+
+    def start_fakes(self, lead_s: float = 0.5) -> None:
+        """The three fakes on one schedule whose simulator time 0 is ``lead_s`` from now (the
+        epoch; a fake slower to start than that starts where the schedule has got to)."""
+        self.epoch = time.monotonic() + lead_s
+        for name in DEVICES:
+            self.start_fake(name)
 
     def _python(self) -> list[str]:
         return [sys.executable]
 
     def start_daemon(self) -> None:
-        env = {**os.environ, "AIDED_INS_BENCH_SPEED": repr(self.opts.speed),
-               "AIDED_INS_BENCH_EPOCH": repr(self.epoch), **self.opts.extra_env}
+        env = {**os.environ, **self.opts.extra_env}
         logf = self.daemon_log.open("ab")
         self.daemon = subprocess.Popen(
             [*self._python(), "-m", "daemon", *(["-vv"] if self.opts.daemon_debug else []),
-             "run", "--config", str(self.config_path)],
+             "run", "--config", str(self.config_path),
+             "--bench-time-scale", repr(self.opts.speed), *self.opts.daemon_args],
             stdout=logf, stderr=subprocess.STDOUT, env=env, cwd=str(self.dir))
         logf.close()
 
@@ -309,7 +324,7 @@ class Bench:
         return [json.loads(r.payload) for r in items]
 
     def sim_time(self, pose: dict[str, Any]) -> float:
-        return float(pose["t_mono"]) - self.epoch
+        return float(pose["t_mono"]) - self.epoch * self.opts.speed
 
     def wait_for(self, cond: Any, timeout_s: float, poll_s: float = 0.1) -> bool:
         end = time.monotonic() + timeout_s

@@ -24,6 +24,7 @@ from daemon.messages import parse_set_pose
 from daemon.navcore import NavCore, make_core
 from daemon.pose_json import encode_pose
 from daemon.sample_codec import decode_sample
+from daemon.timescale import TimeScale
 from fusion.measurements import Estimate
 
 
@@ -106,7 +107,7 @@ def replay_recording(paths: Iterable[Path]) -> ReplayResult:
             cfg = config_of(rec.metadata, str(path))
             recorded_code = rec.metadata.get("fusion_sha1")
             result.same_code = recorded_code is None or recorded_code == code_fingerprint()
-            core = make_core(cfg, float(rec.metadata.get("time_scale", "1")))
+            core = make_core(cfg, TimeScale(float(rec.metadata.get("time_scale", "1"))))
             prefix = cfg.zenoh.prefix.rstrip("/")
         pose_topic = f"{prefix}/pose"
         for m in rec.messages:

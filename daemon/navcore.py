@@ -20,6 +20,7 @@ from typing import Any, Protocol
 
 from daemon.config import Config
 from daemon.messages import SetPose
+from daemon.timescale import TimeScale
 from fusion.measurements import Estimate, ImuSample, NavState, WheelSample, YawGyroSample
 
 log = logging.getLogger(__name__)
@@ -36,17 +37,18 @@ class PipelineLike(Protocol):
     def push_wheels(self, sample: WheelSample) -> Any: ...
 
 
-def make_pipeline(cfg: Config, time_scale: float = 1.0) -> PipelineLike:
+def make_pipeline(cfg: Config, time_scale: TimeScale | None = None) -> PipelineLike:
     """The INS pipeline (fusion.pipeline) configured from the daemon configuration."""
     from daemon.pipeline_factory import pipeline_from_config
 
     return pipeline_from_config(cfg, time_scale)
 
 
-def make_core(cfg: Config, time_scale: float = 1.0) -> NavCore:
+def make_core(cfg: Config, time_scale: TimeScale | None = None) -> NavCore:
     """The core the service runs, and replay rebuilds (same configuration, same scale)."""
-    scale = max(1.0, time_scale)
-    return NavCore(cfg, make_pipeline(cfg, scale), aiding_timeout_s=AIDING_TIMEOUT_S * scale)
+    ts = time_scale if time_scale is not None else TimeScale()
+    return NavCore(cfg, make_pipeline(cfg, ts),
+                   aiding_timeout_s=ts.device_duration(AIDING_TIMEOUT_S))
 
 
 def _estimates(out: Any) -> list[Estimate]:

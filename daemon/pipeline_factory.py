@@ -7,13 +7,14 @@ daemon ran, from the configuration text stored in the recording.
 from __future__ import annotations
 
 from daemon.config import Config
+from daemon.timescale import TimeScale
 from fusion.ekf import FilterParams
 from fusion.pipeline import Pipeline, PipelineConfig
 
 
-def pipeline_from_config(cfg: Config, time_scale: float = 1.0) -> Pipeline:
-    """``time_scale``: the bench speed factor; host delays count ``time_scale`` times more in
-    device time, so the reorder window grows with it (1 on a truck)."""
+def pipeline_from_config(cfg: Config, time_scale: TimeScale | None = None) -> Pipeline:
+    """``time_scale``: the bench's; host delays count that many times more device time, so the
+    reorder window grows with it (1 on a truck)."""
     pose = cfg.initial_pose
     pc = PipelineConfig(
         filter=FilterParams.from_specs(cfg.sensors, cfg.fusion.mode),
@@ -27,5 +28,6 @@ def pipeline_from_config(cfg: Config, time_scale: float = 1.0) -> Pipeline:
         mcra=cfg.fusion.noise_reduction == "mcra",
         mcra_params=cfg.fusion.mcra,
     )
-    pc.reorder_window_s *= max(1.0, time_scale)
+    if time_scale is not None:
+        pc.reorder_window_s = time_scale.device_duration(pc.reorder_window_s)
     return Pipeline(pc)

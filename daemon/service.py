@@ -15,14 +15,10 @@ Threads and what they own:
 - the status thread: 1 Hz status on zenoh, in the recording and as systemd STATUS=.
 - zenoh's own threads run the callbacks (status queries, set_pose), which only copy data.
 
-Test hook (documented, off unless ``AIDED_INS_TEST_HOOKS=1``): SIGUSR1 stalls the fusion loop
-for ``AIDED_INS_STALL_S`` seconds (default 5), to show the watchdog stops.
-
-Bench time scale (``AIDED_INS_BENCH_SPEED``, default 1; with ``AIDED_INS_BENCH_EPOCH``, host
-monotonic s): when the fake devices run ``speed`` times faster than real time, the readers'
-counter clocks run at ``speed`` times the device rates and every sample time becomes
-``epoch + (t - epoch) * speed``, so the fusion sees device time (the INS integrates with the
-device's sample interval) and ``t - epoch`` is simulator time. Never set on a truck.
+Bench and test options come from the command line (``aided-ins run --help``), never from the
+environment: ``ServiceOptions.stall_on_sigusr1_s`` (a test hook: SIGUSR1 stalls the fusion loop
+that long, to show the watchdog stops) and ``time_scale`` (:class:`daemon.timescale.TimeScale`,
+the bench's speed factor; 1 on a truck).
 """
 
 from __future__ import annotations
@@ -30,7 +26,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-import os
 import queue
 import signal
 import sys
@@ -50,6 +45,7 @@ from daemon.notify import Notifier
 from daemon.pose_json import encode_pose
 from daemon.sample_codec import encode_sample
 from daemon.thread_names import name_this_thread
+from daemon.timescale import TimeScale
 from fusion.measurements import Estimate, NavState, WheelSample, YawGyroSample
 
 log = logging.getLogger(__name__)
@@ -79,16 +75,11 @@ class ServiceOptions:
     aiding_read_period_s: float = 0.02
     # How long a busy thread may hold the GIL before a waiting one gets it (Python's default
     # is 5 ms, which would then be the latency tail of a pose).
-    switch_interval_s: float = field(default_factory=lambda: float(
-        os.environ.get("AIDED_INS_SWITCH_INTERVAL_S", "0.001")))
+    switch_interval_s: float = 0.001
     watchdog_period_s: float | None = None  # None: from WATCHDOG_USEC, else 1 s
-    test_hooks: bool = field(default_factory=lambda: os.environ.get("AIDED_INS_TEST_HOOKS") == "1")
-    stall_s: float = field(default_factory=lambda: float(os.environ.get("AIDED_INS_STALL_S", "5")))
-    time_scale: float = field(
-        default_factory=lambda: float(os.environ.get("AIDED_INS_BENCH_SPEED", "1")))
-    time_epoch: float | None = field(default_factory=lambda: (
-        float(os.environ["AIDED_INS_BENCH_EPOCH"]) if "AIDED_INS_BENCH_EPOCH" in os.environ
-        else None))
+    # Test hook: SIGUSR1 stalls the fusion loop this long (0: no hook).
+    stall_on_sigusr1_s: float = 0.0
+    time_scale: TimeScale = field(default_factory=TimeScale)
 
 
 def make_readers(cfg: Config, raw_sink: Callable[[str, float, bytes], None] | None,
@@ -129,14 +120,15 @@ def _pipeline_counters(pipeline: Any) -> dict[str, Any]:
     return dict(as_dict()) if callable(as_dict) else {}
 
 
-def _scale_clocks(readers: dict[str, Reader], scale: float) -> None:
+def _scale_clocks(readers: dict[str, Reader], scale: TimeScale) -> None:
+    """The readers' counter clocks at the device rates in host time (the bench's speed)."""
     from drivers.timing import CounterClock
 
     for reader in readers.values():
         c = getattr(reader, "clock", None)
         if isinstance(c, CounterClock):
             reader.clock = CounterClock(  # type: ignore[attr-defined]
-                c.nominal_rate_hz * scale, window_s=c.window_s, latency_s=c.latency_s,
+                c.nominal_rate_hz * scale.factor, window_s=c.window_s, latency_s=c.latency_s,
                 learn_rate=c.learn_rate, rate_window_s=c.rate_window_s)
 
 
@@ -167,7 +159,6 @@ class Service:
         self._utc_offset = _utc_offset_s()
         self._last_imu_wall = -math.inf
         self._started = time.monotonic()
-        self._epoch = self.opts.time_epoch if self.opts.time_epoch is not None else self._started
         self._ready_sent = False
         self._last_watchdog = -math.inf
         self._stall_until = 0.0
@@ -201,7 +192,7 @@ class Service:
             self.recorder = Recorder(Path(rc.directory), int(rc.max_file_mb * 1e6),
                                      rc.flush_interval_s,
                                      {"config": self.config_text, "format": "aided-ins 1",
-                                      "time_scale": repr(self.opts.time_scale),
+                                      "time_scale": repr(self.opts.time_scale.factor),
                                       "fusion_sha1": code_fingerprint()},
                                      prefix=z.prefix)
         rec = self.recorder
@@ -212,15 +203,15 @@ class Service:
             self.readers = make_readers(self.cfg, raw_sink, can_sink)
         except Exception as exc:  # cantools and the codecs raise many kinds for a bad file
             raise DeviceConfigError(f"devices: {type(exc).__name__}: {exc}") from exc
-        if self.opts.time_scale != 1.0:
+        if not self.opts.time_scale.real_time:
             _scale_clocks(self.readers, self.opts.time_scale)
             log.warning("bench time scale %.3g: sample times are device time",
-                        self.opts.time_scale)
+                        self.opts.time_scale.factor)
         for name, reader in self.readers.items():
             self._spawn(f"read-{name}", self._read_loop, name, reader)
         self._spawn("fusion", self._fusion_loop)
         self._spawn("status", self._status_loop)
-        if self.opts.test_hooks:
+        if self.opts.stall_on_sigusr1_s > 0:
             signal.signal(signal.SIGUSR1, self._on_stall_signal)
         self.notifier.status("initializing: waiting for the IMU")
         log.info("aided-ins running: zenoh %s %s, prefix %s", z.mode,
@@ -265,8 +256,9 @@ class Service:
         self.notifier.close()
 
     def _on_stall_signal(self, _signum: int, _frame: object) -> None:
-        log.warning("test hook: stalling the fusion loop for %.1f s", self.opts.stall_s)
-        self._stall_until = time.monotonic() + self.opts.stall_s
+        log.warning("test hook: stalling the fusion loop for %.1f s",
+                    self.opts.stall_on_sigusr1_s)
+        self._stall_until = time.monotonic() + self.opts.stall_on_sigusr1_s
 
     # ---- threads ---------------------------------------------------------------------------
     def _read_loop(self, name: str, reader: Reader) -> None:
@@ -348,7 +340,7 @@ class Service:
         t_ns = time.monotonic_ns()
         if name == "imu":
             self._last_imu_wall = time.monotonic()
-        if self.opts.time_scale != 1.0:
+        if not self.opts.time_scale.real_time:
             samples = self._to_device_time(name, samples)
         for s in samples:
             if rec is not None:
@@ -359,16 +351,16 @@ class Service:
     def _to_device_time(self, name: str, samples: list[Sample]) -> list[Sample]:
         """Bench time scale: host times to device times; rates the transports formed from
         host intervals (wheel ticks, KVH angle modes) back to device rates."""
-        scale = self.opts.time_scale
-        e = self._epoch
+        ts = self.opts.time_scale
+        t, rate = ts.device_time, ts.device_rate
         if name == "wheels":
-            return [replace(s, t=e + (s.t - e) * scale, left_rad_s=s.left_rad_s / scale,
-                            right_rad_s=s.right_rad_s / scale)
+            return [replace(s, t=t(s.t), left_rad_s=rate(s.left_rad_s),
+                            right_rad_s=rate(s.right_rad_s))
                     for s in samples if isinstance(s, WheelSample)]
         if name == "yaw_gyro" and self.cfg.devices.yaw_gyro.mode != "R":
-            return [replace(s, t=e + (s.t - e) * scale, rate_rad_s=s.rate_rad_s / scale)
+            return [replace(s, t=t(s.t), rate_rad_s=rate(s.rate_rad_s))
                     for s in samples if isinstance(s, YawGyroSample)]
-        return [replace(s, t=e + (s.t - e) * scale) for s in samples]
+        return [replace(s, t=t(s.t)) for s in samples]
 
     def _publish(self, est: Estimate) -> None:
         payload = encode_pose(est, self._seq, self._utc_offset)
@@ -488,6 +480,6 @@ class Service:
             },
             "set_pose_rejected": self.zenoh.set_pose_rejected if self.zenoh else 0,
         }
-        if self.opts.time_scale != 1.0:
-            status["bench"] = {"time_scale": self.opts.time_scale, "epoch": self._epoch}
+        if not self.opts.time_scale.real_time:
+            status["bench"] = {"time_scale": self.opts.time_scale.factor}
         return json.dumps(status, default=str).encode()

@@ -173,6 +173,14 @@ class PacedRunner:
         next_stall = start + f.stall_every_s if f.stall_every_s > 0 else float("inf")
         next_vanish = start + f.vanish_every_s if f.vanish_every_s > 0 else float("inf")
         n = self._rel.shape[0]
+        # Started after the schedule's first samples were due (a slow process start, or a
+        # device that was on long before the host): those were sent to nobody. They are still
+        # made, once, since a source keeps state from chunk to chunk.
+        missed = self._due(time.monotonic() - start) if time.monotonic() > start else 0
+        if missed:
+            self.source.chunk(0, missed)
+            self.sent = missed
+            log.info("fake %s joins its schedule at sample %d", self.link.path, missed)
         ready: tuple[int, bytes] | None = None  # (sample, its bytes) prepared ahead
         while not self._stop.is_set():
             now = time.monotonic()

@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import signal
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from types import FrameType
 
@@ -19,9 +21,41 @@ NAME = "run"
 HELP = "run the navigation daemon (readers, fusion, zenoh, recording, systemd notify)"
 
 
+def _number(name: str, minimum: float, strictly: bool = False) -> Callable[[str], float]:
+    """An argparse type: a finite number of at least (or above) ``minimum``, or an error that
+    names the option."""
+    rule = f"{'>' if strictly else '>='} {minimum:g}"
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not math.isfinite(value) or value < minimum or (strictly and value == minimum):
+            raise argparse.ArgumentTypeError(f"{name} must be a number {rule}, got {text!r}")
+        return value
+
+    return parse
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", type=Path, default=None,
                         help="TOML configuration (default: the built-in bench configuration)")
+    parser.add_argument("--switch-interval-s", type=_number("--switch-interval-s", 0.0, True),
+                        default=0.001, metavar="S",
+                        help="how long a busy thread may hold the GIL before a waiting one gets "
+                             "it (default 0.001; Python's own 0.005 is the latency tail of a "
+                             "pose)")
+    bench = parser.add_argument_group(
+        "bench and test options", "for the hardware-in-loop bench and the tests; never on a truck")
+    bench.add_argument("--bench-time-scale", type=_number("--bench-time-scale", 1.0),
+                       default=1.0, metavar="X",
+                       help="the fake devices run X times faster than real time: sample times "
+                            "become device time (default 1)")
+    bench.add_argument("--test-stall-on-sigusr1", type=_number("--test-stall-on-sigusr1", 0.0),
+                       default=0.0, metavar="S",
+                       help="SIGUSR1 stalls the fusion loop for S seconds, to show the watchdog "
+                            "stops (default 0: no such hook)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -42,10 +76,14 @@ def run(args: argparse.Namespace) -> int:
 
     import zenoh
 
-    from daemon.service import DeviceConfigError, Service
+    from daemon.service import DeviceConfigError, Service, ServiceOptions
+    from daemon.timescale import TimeScale
 
+    options = ServiceOptions(switch_interval_s=args.switch_interval_s,
+                             stall_on_sigusr1_s=args.test_stall_on_sigusr1,
+                             time_scale=TimeScale(args.bench_time_scale))
     try:
-        service = Service(cfg, text)
+        service = Service(cfg, text, options)
     except (ValueError, OSError) as exc:  # e.g. a DBC the codec refuses, a mounting too tilted
         print(f"aided-ins: configuration error: {exc}", file=sys.stderr)
         return EX_CONFIG

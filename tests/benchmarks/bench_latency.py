@@ -59,9 +59,10 @@ def _rss_mb(pid: int) -> float:
 
 
 def one_run(minutes: float, pose_rate_hz: float, mcra: bool, record: bool,
-            env: dict[str, str]) -> dict[str, float]:
+            daemon_args: list[str]) -> dict[str, float]:
     bench = Bench(BenchOptions(scenario="ntu-loop", speed=1.0, loop=True, mcra=mcra,
-                               pose_rate_hz=pose_rate_hz, record=record, extra_env=env))
+                               pose_rate_hz=pose_rate_hz, record=record,
+                               daemon_args=daemon_args))
     bench.start()
     try:
         assert bench.daemon is not None
@@ -114,12 +115,11 @@ def main() -> int:
     ap.add_argument("--switch-interval", type=float, default=None,
                     help="the daemon's sys.setswitchinterval (s); default the daemon's 0.001")
     args = ap.parse_args()
-    env = ({"AIDED_INS_SWITCH_INTERVAL_S": repr(args.switch_interval)}
-           if args.switch_interval else {})
+    extra = ["--switch-interval-s", repr(args.switch_interval)] if args.switch_interval else []
     results = []
     for k in range(args.runs):
         print(f"run {k + 1}/{args.runs}: {args.minutes:g} min at real time", file=sys.stderr)
-        r = one_run(args.minutes, args.pose_rate, not args.no_mcra, not args.no_record, env)
+        r = one_run(args.minutes, args.pose_rate, not args.no_mcra, not args.no_record, extra)
         results.append(r)
         print("  " + "  ".join(f"{key} {v:.2f}" for key, v in r.items()))
     print(f"median of {len(results)} run(s), {args.minutes:g} min each, pose rate "

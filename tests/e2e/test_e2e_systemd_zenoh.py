@@ -54,8 +54,8 @@ def test_notify_ready_watchdog_stall_stopping(make_bench: Callable[..., Bench],
     listener = NotifyListener(tmp_path / "notify.sock")
     try:
         bench = make_bench(alignment_s=ALIGN_S, extra_env={
-            "NOTIFY_SOCKET": str(tmp_path / "notify.sock"), "WATCHDOG_USEC": "1000000",
-            "AIDED_INS_TEST_HOOKS": "1", "AIDED_INS_STALL_S": "3"})
+            "NOTIFY_SOCKET": str(tmp_path / "notify.sock"), "WATCHDOG_USEC": "1000000"},
+            daemon_args=["--test-stall-on-sigusr1", "3"])
         wait_navigating(bench)
         time.sleep(2.0)
         ready = listener.times("READY=1")
