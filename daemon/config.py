@@ -9,15 +9,25 @@ the systemd unit does not restart on. ``systemd/aided-ins.toml`` is the commente
 from __future__ import annotations
 
 import tomllib
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 
+from daemon import limits
 from daemon.schema import SchemaError, build
+from daemon.textfile import MIB, TextFileError, read_bytes, read_text
 from fusion.dataset import SensorSpecs, VehicleGeometry
 from fusion.mcra import McraParams
 
 CONFIG_VERSION = 1
 BENCH_DIR = "/tmp/aided-ins"
+# A configuration is a few kB; the bound keeps /dev/zero or a wrong path from being read whole.
+MAX_CONFIG_BYTES = 1 * MIB
+# DBCs of whole vehicles run to a few MB; certificates, keys and password files are small.
+MAX_DBC_BYTES = 32 * MIB
+MAX_SMALL_FILE_BYTES = 1 * MIB
+# The longest MCRA frame: its latency (N - 1 samples) is how far the filter runs behind.
+MAX_MCRA_FRAME_S = 30.0
+MAX_MCRA_FRAME_LEN = 1 << 16
 
 
 class ConfigError(ValueError):
@@ -64,7 +74,6 @@ class WheelDevice:
     message: str = field(default="REAR_WHEEL_TICKS", metadata={"nonempty": True})
     left_signal: str = field(default="RL_TICKS", metadata={"nonempty": True})
     right_signal: str = field(default="RR_TICKS", metadata={"nonempty": True})
-    counter_bits: int = field(default=16, metadata={"min": 8, "max": 32})
 
 
 @dataclass(slots=True)
@@ -101,23 +110,72 @@ def _bench_pose() -> InitialPose:
 
 
 @dataclass(slots=True)
+class ZenohTls:
+    """Certificates (PEM files) for ``tls/`` and ``quic/`` endpoints."""
+
+    # The CA whose signature a remote's certificate must carry (needed to connect, and to
+    # check the connecting side's certificate with ``mutual``).
+    root_ca_certificate: str = ""
+    # This daemon's certificate and its private key (listening, and connecting with mTLS).
+    certificate: str = ""
+    private_key: str = ""
+    # Mutual TLS: a connecting session must show a certificate signed by the root CA; its
+    # common name is what ``zenoh.access.set_pose_cert_common_names`` matches.
+    mutual: bool = False
+    verify_name_on_connect: bool = True
+
+
+@dataclass(slots=True)
+class ZenohAuth:
+    """Zenoh user/password authentication."""
+
+    user: str = ""  # this daemon's own name when it connects (client mode, to a router)
+    password_file: str = ""  # a file whose first line is that user's password
+    # ``user:password`` lines: who may open a session with this daemon (peer mode).
+    dictionary_file: str = ""
+
+
+@dataclass(slots=True)
+class ZenohAccess:
+    """Access control built by the daemon from its own keys (see ``daemon.zenoh_io``).
+
+    Enabled: anyone may subscribe to the daemon's keys, query the status and see ``alive``;
+    nobody but the daemon may put on ``pose``, ``status`` or the odometry key, hold ``alive``
+    or answer for ``status``; only the subjects below may put on ``set_pose``; anything else
+    is denied (the daemon routes nothing for others).
+    """
+
+    enabled: bool = False
+    # Sessions whose TLS certificate (mutual TLS) has one of these common names...
+    set_pose_cert_common_names: list[str] = field(default_factory=list)
+    # ...or that authenticated with one of these user names.
+    set_pose_usernames: list[str] = field(default_factory=list)
+
+
+@dataclass(slots=True)
 class ZenohSection:
     mode: str = field(default="peer", metadata={"choices": ("peer", "client")})
     listen: list[str] = field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
     connect: list[str] = field(default_factory=list)
     multicast_scouting: bool = False
+    # Interface (name or address) multicast scouting uses; "" = the address of the first
+    # listen endpoint. Only read when multicast_scouting is on.
+    multicast_interface: str = ""
     prefix: str = field(default="truck/nav", metadata={"nonempty": True})
     # Pose publications per second; at most the IMU rate (0 = every IMU sample).
     pose_rate_hz: float = field(default=50.0, metadata={"min": 0.0, "max": 1000.0})
     # Key for nav_msgs/Odometry in CDR for zenoh-bridge-ros2dds; empty = off.
     ros2_odometry_key: str = ""
+    tls: ZenohTls = field(default_factory=ZenohTls)
+    auth: ZenohAuth = field(default_factory=ZenohAuth)
+    access: ZenohAccess = field(default_factory=ZenohAccess)
 
 
 @dataclass(slots=True)
 class RecordingSection:
     enabled: bool = True
     directory: str = field(default=f"{BENCH_DIR}/recordings", metadata={"nonempty": True})
-    max_file_mb: float = field(default=256.0, metadata={"gt": 0.0})
+    max_file_mb: float = field(default=256.0, metadata={"min": 1.0, "max": 1e6})
     flush_interval_s: float = field(default=1.0, metadata={"gt": 0.0, "max": 1.0})
 
 
@@ -140,32 +198,71 @@ class Config:
     logging: LoggingSection = field(default_factory=LoggingSection)
 
 
-# Geometry and datasheet sections reuse the fusion dataclasses; their rules live here.
-_SIGNED_GEOMETRY = ("imu_forward_m", "imu_right_m", "imu_down_m")
+# Keys that existed once: a file that still has one gets told why it went.
+_REMOVED_KEYS = {
+    ("devices", "wheels", "counter_bits"):
+        "removed: the DBC defines the tick counters' width (devices.wheels.dbc)",
+}
+
+
+def _check_removed(data: dict[str, object]) -> None:
+    for path, why in _REMOVED_KEYS.items():
+        node: object = data
+        for name in path:
+            node = node.get(name) if isinstance(node, dict) else None
+        if node is not None:
+            raise SchemaError(".".join(path), why)
+
+
+def _check_mcra(cfg: Config) -> None:
+    m, rate = cfg.fusion.mcra, cfg.sensors.imu_rate_hz
+    if m.frame_len > MAX_MCRA_FRAME_LEN:
+        raise SchemaError("fusion.mcra.frame_len", f"must be <= {MAX_MCRA_FRAME_LEN}, "
+                          f"got {m.frame_len}")
+    if m.frame_len / rate > MAX_MCRA_FRAME_S:
+        raise SchemaError("fusion.mcra.frame_len", f"{m.frame_len} samples at "
+                          f"sensors.imu_rate_hz {rate:g} are {m.frame_len / rate:g} s: the "
+                          f"frame (the filter's delay) must be <= {MAX_MCRA_FRAME_S:g} s")
+    if m.low_cut_hz >= rate / 2:
+        raise SchemaError("fusion.mcra.low_cut_hz", f"must be below the IMU's Nyquist "
+                          f"frequency {rate / 2:g} Hz, got {m.low_cut_hz}")
+    for name, hi in (("L", 10_000), ("delta", 1000.0), ("reference_hop_s", 60.0),
+                     ("low_cut_hz", 100.0)):
+        value = getattr(m, name)
+        if value > hi:
+            raise SchemaError(f"fusion.mcra.{name}", f"must be <= {hi}, got {value}")
+
+
+def _check_wheels(cfg: Config) -> None:
+    w = cfg.devices.wheels
+    if not w.enabled:
+        return
+    from can.interfaces import VALID_INTERFACES
+
+    if w.interface not in VALID_INTERFACES:
+        raise SchemaError("devices.wheels.interface", f"python-can has no interface "
+                          f"{w.interface!r}; it has {', '.join(sorted(VALID_INTERFACES))}")
 
 
 def _check_cross_rules(cfg: Config) -> None:
-    for f in fields(cfg.vehicle):
-        value = getattr(cfg.vehicle, f.name)
-        if f.name not in _SIGNED_GEOMETRY and value <= 0:
-            raise SchemaError(f"vehicle.{f.name}", f"must be > 0, got {value}")
-    for f in fields(cfg.sensors):
-        value = getattr(cfg.sensors, f.name)
-        rule_gt = f.name.endswith("_hz")
-        if (rule_gt and value <= 0) or value < 0:
-            raise SchemaError(f"sensors.{f.name}", f"must be {'>' if rule_gt else '>='} 0, "
-                              f"got {value}")
+    limits.check_vehicle(cfg.vehicle, "vehicle")
+    limits.check_sensors(cfg.sensors, "sensors")
     if cfg.devices.yaw_gyro.axis_sign == 0:
         raise SchemaError("devices.yaw_gyro.axis_sign", "must be 1 or -1")
-    if cfg.zenoh.mode == "client" and not cfg.zenoh.connect:
-        raise SchemaError("zenoh.connect", "client mode needs at least one router endpoint")
+    _check_wheels(cfg)
+    _check_mcra(cfg)
     if cfg.zenoh.pose_rate_hz > cfg.sensors.imu_rate_hz:
         raise SchemaError("zenoh.pose_rate_hz",
                           f"must be <= sensors.imu_rate_hz ({cfg.sensors.imu_rate_hz})")
+    from daemon.zenoh_config import check_zenoh
+
+    check_zenoh(cfg.zenoh)
 
 
 def config_from_dict(data: dict[str, object], source: str = "<config>") -> Config:
+    """Validate parsed TOML: every rule that needs no file but the configuration itself."""
     try:
+        _check_removed(data)
         cfg = build(Config, data)
         _check_cross_rules(cfg)
     except SchemaError as exc:
@@ -173,18 +270,81 @@ def config_from_dict(data: dict[str, object], source: str = "<config>") -> Confi
     return cfg
 
 
-def load_config(path: Path) -> Config:
-    """Read and validate ``path``; raises :class:`ConfigError` with one clear message."""
+def check_files(cfg: Config, source: str = "<config>") -> None:
+    """The files the configuration names: the DBC, certificates, password files."""
+    from daemon.zenoh_config import check_zenoh_files
+
     try:
-        with path.open("rb") as f:
-            data = tomllib.load(f)
-    except FileNotFoundError as exc:
-        raise ConfigError(f"{path}: no such file") from exc
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from exc
+        if cfg.devices.wheels.enabled:
+            check_dbc(cfg.devices.wheels)
+        check_zenoh_files(cfg.zenoh)
+    except SchemaError as exc:
+        raise ConfigError(f"{source}: {exc}") from exc
+
+
+def check_dbc(w: WheelDevice) -> None:
+    """Load the DBC as the wheel reader will, naming the key of whatever is wrong."""
+    from cantools.database.can import Database
+
+    from drivers.wheels_can import WheelCodec, WheelSignals, default_dbc_path
+
+    key = "devices.wheels.dbc"
+    path = Path(w.dbc) if w.dbc else default_dbc_path()
+    try:
+        # cantools reads DBCs as cp1252 (the format's customary encoding); so does this.
+        text = read_text(path, MAX_DBC_BYTES, encoding="cp1252")
+    except TextFileError as exc:
+        raise SchemaError(key, str(exc)) from exc
+    db = Database()
+    try:
+        db.add_dbc_string(text)
+    except Exception as exc:  # cantools raises parser-specific types for a bad file
+        raise SchemaError(key, f"{path}: not a DBC cantools can read: "
+                          f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}"
+                          ) from exc
+    names = [m.name for m in db.messages]
+    if w.message not in names:
+        raise SchemaError("devices.wheels.message", f"{path} has no message {w.message!r} "
+                          f"(it has {', '.join(names) or 'none'})")
+    signals = {s.name for s in db.get_message_by_name(w.message).signals}
+    for name in ("left_signal", "right_signal"):
+        signal = getattr(w, name)
+        if signal not in signals:
+            raise SchemaError(f"devices.wheels.{name}", f"message {w.message} in {path} has "
+                              f"no signal {signal!r} (it has {', '.join(sorted(signals))})")
+    try:
+        WheelCodec(path, WheelSignals(message=w.message, left_ticks=w.left_signal,
+                                      right_ticks=w.right_signal))
+    except Exception as exc:  # the codec's own rules (unsigned counters, checksum byte, ...)
+        raise SchemaError(key, f"{path}: {exc}") from exc
+
+
+def load_config_text(path: Path) -> tuple[Config, str]:
+    """Read and validate ``path`` and the files it names; the text is kept for recordings."""
+    try:
+        text = read_text(path, MAX_CONFIG_BYTES)
+    except TextFileError as exc:
+        raise ConfigError(str(exc)) from exc
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
-    return config_from_dict(data, str(path))
+    cfg = config_from_dict(data, str(path))
+    check_files(cfg, str(path))
+    return cfg, text
+
+
+def load_config(path: Path) -> Config:
+    """Read and validate ``path``; raises :class:`ConfigError` with one clear message."""
+    return load_config_text(path)[0]
+
+
+def read_small_file(key: str, path: str) -> bytes:
+    """A certificate, key or password file named by ``key``, bounded in size."""
+    try:
+        return read_bytes(Path(path), MAX_SMALL_FILE_BYTES)
+    except TextFileError as exc:
+        raise SchemaError(key, str(exc)) from exc
 
 
 def default_config() -> Config:

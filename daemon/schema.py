@@ -42,7 +42,8 @@ def _type_name(tp: Any) -> str:
     return str(tp)
 
 
-def _check_bounds(key: str, value: float, meta: typing.Mapping[str, Any]) -> None:
+def check_bounds(key: str, value: float, meta: typing.Mapping[str, Any]) -> None:
+    """``value`` within the ``min`` / ``max`` / ``gt`` of ``meta``; else a SchemaError."""
     if "min" in meta and value < meta["min"]:
         raise SchemaError(key, f"must be >= {meta['min']}, got {value}")
     if "max" in meta and value > meta["max"]:
@@ -69,18 +70,21 @@ def _convert(key: str, tp: Any, value: Any, meta: typing.Mapping[str, Any]) -> A
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise SchemaError(key, f"must be an integer, got {value!r}")
-        _check_bounds(key, value, meta)
+        check_bounds(key, value, meta)
         return value
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise SchemaError(key, f"must be a number, got {value!r}")
         if not math.isfinite(value):
             raise SchemaError(key, f"must be finite, got {value!r}")
-        _check_bounds(key, float(value), meta)
+        check_bounds(key, float(value), meta)
         return float(value)
     if tp is str:
         if not isinstance(value, str):
             raise SchemaError(key, f"must be a string, got {value!r}")
+        if any(ord(c) < 0x20 or ord(c) == 0x7F for c in value):
+            # NUL cuts a path short in the C library; no name here has a control character.
+            raise SchemaError(key, f"must not contain control characters, got {value!r}")
         choices = meta.get("choices")
         if choices is not None and value not in choices:
             raise SchemaError(key, f"must be one of {', '.join(map(repr, choices))}, got {value!r}")

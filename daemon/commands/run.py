@@ -1,7 +1,8 @@
 """``aided-ins run --config PATH``: the navigation daemon (the systemd service's command).
 
 Exit status: 0 after SIGTERM/SIGINT, 78 for an invalid configuration (the unit does not restart
-on it), 69 when zenoh cannot open its endpoints, 70 when the INS pipeline cannot be built.
+on it; ``check-config`` finds the same), 69 when a valid zenoh endpoint is unavailable (an
+address not on this host yet, a router not up: the unit retries).
 """
 
 from __future__ import annotations
@@ -25,12 +26,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from daemon.config import ConfigError, default_config, load_config
+    from daemon.config import ConfigError, default_config, load_config_text
 
     if args.config is not None:
         try:
-            cfg = load_config(args.config)
-            text = args.config.read_text()
+            cfg, text = load_config_text(args.config)
         except ConfigError as exc:
             print(f"aided-ins: configuration error: {exc}", file=sys.stderr)
             return EX_CONFIG

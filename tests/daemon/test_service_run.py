@@ -46,4 +46,4 @@ def test_unreadable_dbc_exits_78(tmp_path: Path) -> None:
                    f"[zenoh]\nlisten = ['tcp/127.0.0.1:{port}']\n")
     proc = _run(bad)
     assert proc.returncode == 78, proc.stderr
-    assert "configuration error: devices" in proc.stderr
+    assert "devices.wheels.dbc: " in proc.stderr and "not a DBC" in proc.stderr
