@@ -185,12 +185,12 @@ class Service:
 
     # ---- life cycle ------------------------------------------------------------------------
     def start(self) -> None:
-        from daemon.zenoh_io import NavZenoh, open_session
+        from daemon.zenoh_io import NavZenoh, open_configured
 
         sys.setswitchinterval(self.opts.switch_interval_s)
 
         z = self.cfg.zenoh
-        self._session = open_session(z.mode, z.listen, z.connect, z.multicast_scouting)
+        self._session = open_configured(z)
         self.zenoh = NavZenoh(self._session, z.prefix, self.status_bytes, self._set_pose.put,
                               z.ros2_odometry_key)
         if self.cfg.recording.enabled:
@@ -411,6 +411,7 @@ class Service:
         log.debug("status: thread %d", threading.get_native_id())
         while not self.stop_event.wait(self.opts.status_period_s):
             try:
+                self.zenoh.log_rejections(time.monotonic())
                 payload = self._make_status()
                 with self._lock:
                     self._status_json = payload
@@ -487,6 +488,8 @@ class Service:
                 "dropped": rec.stats.dropped if rec is not None else 0,
             },
             "set_pose_rejected": self.zenoh.set_pose_rejected if self.zenoh else 0,
+            "zenoh": {"set_pose": (self.zenoh.set_pose_inbox.counters.as_dict()
+                                   if self.zenoh else {})},
         }
         if self.opts.time_scale != 1.0:
             status["bench"] = {"time_scale": self.opts.time_scale, "epoch": self._epoch}

@@ -19,12 +19,16 @@ from __future__ import annotations
 
 import json
 import logging
-from collections.abc import Callable, Sequence
-from typing import Any
+import time
+from collections.abc import Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import zenoh
 
-from daemon.messages import SetPose, parse_set_pose
+from daemon.messages import SetPose, SetPoseInbox
+
+if TYPE_CHECKING:
+    from daemon.config import ZenohSection
 
 log = logging.getLogger(__name__)
 
@@ -33,8 +37,11 @@ CDR = "application/cdr"
 
 
 def make_config(mode: str, listen: Sequence[str] = (), connect: Sequence[str] = (),
-                multicast_scouting: bool = False) -> zenoh.Config:
-    """A zenoh configuration for ``mode`` peer, client or router with explicit endpoints."""
+                multicast_scouting: bool = False,
+                settings: Mapping[str, Any] | None = None) -> zenoh.Config:
+    """A zenoh configuration for ``mode`` peer, client or router with explicit endpoints;
+    ``settings`` adds entries by zenoh path (TLS, authentication, access control, scouting
+    interface: see :func:`daemon.zenoh_config.session_settings`)."""
     if mode not in ("peer", "client", "router"):
         raise ValueError(f"zenoh mode must be peer, client or router, got {mode!r}")
     cfg = zenoh.Config()
@@ -43,12 +50,23 @@ def make_config(mode: str, listen: Sequence[str] = (), connect: Sequence[str] = 
     # Listening is a peer's or router's job; a client only connects.
     cfg.insert_json5("listen/endpoints", json.dumps(list(listen) if mode != "client" else []))
     cfg.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    for path, value in (settings or {}).items():
+        cfg.insert_json5(path, json.dumps(value))
     return cfg
 
 
 def open_session(mode: str, listen: Sequence[str] = (), connect: Sequence[str] = (),
-                 multicast_scouting: bool = False) -> zenoh.Session:
-    return zenoh.open(make_config(mode, listen, connect, multicast_scouting))
+                 multicast_scouting: bool = False,
+                 settings: Mapping[str, Any] | None = None) -> zenoh.Session:
+    return zenoh.open(make_config(mode, listen, connect, multicast_scouting, settings))
+
+
+def open_configured(z: ZenohSection, *, with_access: bool = True) -> zenoh.Session:
+    """A session as the ``[zenoh]`` table says (validated by ``daemon.config`` first)."""
+    from daemon.zenoh_config import session_settings
+
+    return open_session(z.mode, z.listen, z.connect, z.multicast_scouting,
+                        session_settings(z, with_access=with_access))
 
 
 class NavZenoh:
@@ -62,7 +80,7 @@ class NavZenoh:
         self.prefix = prefix.rstrip("/")
         self._status_json = status_json
         self._on_set_pose = on_set_pose
-        self.set_pose_rejected = 0
+        self.set_pose_inbox = SetPoseInbox()
         # Poses are dropped rather than queued when a link is congested: a late pose is useless.
         self._pose = session.declare_publisher(
             f"{self.prefix}/pose", encoding=zenoh.Encoding(JSON),
@@ -95,15 +113,28 @@ class NavZenoh:
         except Exception:  # zenoh swallows callback errors; say what went wrong
             log.exception("status query failed")
 
+    @property
+    def set_pose_rejected(self) -> int:
+        c = self.set_pose_inbox.counters
+        return c.rejected + c.rate_limited
+
     def _on_set_pose_sample(self, sample: zenoh.Sample) -> None:
-        try:
-            request = parse_set_pose(sample.payload.to_bytes())
-        except ValueError as exc:
-            self.set_pose_rejected += 1
-            log.warning("%s", exc)
+        # zenoh's callback thread: this runs once per message, a flood included, so it only
+        # counts, and parses what the inbox's rate budget admits (cheap, no log line each).
+        now = time.monotonic()
+        request = self.set_pose_inbox.offer(sample.payload.to_bytes(), now)
+        if request is None:
+            self.log_rejections(now)
             return
         log.info("set_pose received: %s", request)
         self._on_set_pose(request)
+
+    def log_rejections(self, now: float) -> None:
+        """One line about rejected set_pose messages, at most once per period; the status
+        thread calls it too, so the last of a flood is reported when the flood stops."""
+        line = self.set_pose_inbox.take_log(now)
+        if line is not None:
+            log.warning("%s", line)
 
     def close(self) -> None:
         for entity in (self._set_pose_sub, self._queryable, self._token, self._pose,
