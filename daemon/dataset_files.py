@@ -1,20 +1,28 @@
 """Read and write dataset directories (DESIGN.md section 6) with strict validation.
 
-Nothing is silently dropped: a missing column, a non-numeric, NaN or infinite value, or a time
-that does not increase rejects the file with its path, line number and the reason.
+Nothing is silently dropped: a byte that is not UTF-8, a missing column, a non-numeric, NaN or
+infinite value, a sensor value beyond the device's range (the datasheet figures in meta.toml),
+or a time that does not increase rejects the file with its path, line number and the reason;
+``meta.toml`` is held to the configuration's rules for the same tables (``daemon.limits``).
 """
 
 from __future__ import annotations
 
 import io
+import math
+import re
 import tomllib
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
-from daemon.schema import SchemaError, build, dumps_toml, to_dict
+from daemon import limits
+from daemon.schema import SchemaError, build, check_bounds, dumps_toml, to_dict
+from daemon.textfile import MIB, TextFileError, decode, read_text
 from fusion.dataset import (
     IMU_COLUMNS,
+    POSES_COLUMNS,
     TRUTH_COLUMNS,
     WHEELS_COLUMNS,
     YAW_GYRO_COLUMNS,
@@ -32,35 +40,105 @@ STREAMS: dict[str, tuple[str, ...]] = {
 
 
 class DatasetError(ValueError):
-    """A dataset file is malformed; the message names the file, the line and the reason."""
+    """A dataset file is malformed; the message names the file, the line or key, the reason."""
+
+
+# A day at 200 Hz is ~2.5 GB of imu.csv; a run of hours is a few hundred MB. The bound keeps a
+# wrong path or a device from being read whole into memory.
+MAX_CSV_BYTES = 1024 * MIB
+MAX_META_BYTES = 1 * MIB
+# What the fast path hands to numpy: decimal numbers, separators, line ends. Anything else (nan,
+# inf, names, underscores, which numpy and Python read differently) takes the slow path, which
+# reports the line.
+_PLAIN = re.compile(r"[0-9eE+\-., \t\r\n]*")
+_NUMBER = re.compile(r"\s*[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\s*")
+
+# Column -> (largest magnitude, what that limit is) for the streams a sensor measured.
+Ranges = Mapping[str, tuple[float, str]]
+
+
+def sensor_ranges(meta: DatasetMeta) -> dict[str, Ranges]:
+    """Per file, the magnitude beyond which a value cannot be a measurement (meta.toml)."""
+    s, v = meta.sensors, meta.vehicle
+    accel = (s.accel_range_mps2, f"+-{s.accel_range_mps2:g} m/s^2, the accelerometer range "
+             "(sensors.accel_range_mps2 in meta.toml)")
+    g = math.radians(s.gyro_range_deg_s)
+    gyro = (g, f"+-{g:.6g} rad/s, the gyro range of {s.gyro_range_deg_s:g} deg/s "
+            "(sensors.gyro_range_deg_s in meta.toml)")
+    y = math.radians(s.yaw_gyro_range_deg_s)
+    yaw = (y, f"+-{y:.6g} rad/s, the yaw gyro range of {s.yaw_gyro_range_deg_s:g} deg/s "
+           "(sensors.yaw_gyro_range_deg_s in meta.toml)")
+    top = v.max_speed_mps / v.wheel_radius_m
+    wheel = (top, f"+-{top:.6g} rad/s, the top speed vehicle.max_speed_mps "
+             f"{v.max_speed_mps:g} m/s at vehicle.wheel_radius_m {v.wheel_radius_m:g} m "
+             "(meta.toml)")
+    return {
+        "imu.csv": {"ax": accel, "ay": accel, "az": accel, "gx": gyro, "gy": gyro, "gz": gyro},
+        "yaw_gyro.csv": {"rate": yaw},
+        "wheels.csv": {"left_rad_s": wheel, "right_rad_s": wheel},
+    }
 
 
 def _bad_line(path: Path, lines: list[str], columns: int) -> DatasetError:
     """Find the first unparseable data line (the slow path, only taken on error)."""
     for number, line in enumerate(lines[1:], start=2):
+        line = line.rstrip("\r")
         if not line.strip():
             return DatasetError(f"{path}:{number}: empty line")
         cells = line.split(",")
         if len(cells) != columns:
             return DatasetError(f"{path}:{number}: expected {columns} values, found {len(cells)}")
         for cell in cells:
-            try:
-                float(cell)
-            except ValueError:
-                return DatasetError(f"{path}:{number}: not a number: {cell.strip()!r}")
-    return DatasetError(f"{path}: could not be parsed")
+            if not _NUMBER.fullmatch(cell):
+                try:
+                    value = float(cell)
+                except ValueError:
+                    return DatasetError(f"{path}:{number}: not a number: {cell.strip()!r}")
+                if not math.isfinite(value):
+                    continue  # reported with its column by the finiteness check
+                return DatasetError(f"{path}:{number}: not a plain decimal number: "
+                                    f"{cell.strip()!r}")
+    return DatasetError(f"{path}:{len(lines)}: could not be parsed")
 
 
-def read_csv(path: Path, columns: tuple[str, ...]) -> FloatArray:
-    """Read ``path`` into an (n, len(columns)) array, columns reordered to ``columns``."""
+def _parse_cells(path: Path, lines: list[str], columns: int) -> FloatArray:
+    """The slow path: every cell with Python's float, after the checks of :func:`_bad_line`."""
+    err = _bad_line(path, lines, columns)
+    if not str(err).endswith("could not be parsed"):
+        raise err
+    return np.array([[float(c) for c in line.rstrip("\r").split(",")] for line in lines[1:]],
+                    dtype=np.float64).reshape(len(lines) - 1, columns)
+
+
+def _fast_parse(text: str, body_start: int, rows: int, columns: int) -> FloatArray | None:
+    """numpy's reader on plain decimal text of the expected shape; None: take the slow path."""
+    if not _PLAIN.fullmatch(text, body_start):
+        return None
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise DatasetError(f"{path}: cannot read: {exc.strerror}") from exc
-    lines = text.splitlines()
+        data = np.loadtxt(io.StringIO(text[body_start:]), delimiter=",", ndmin=2,
+                          dtype=np.float64)
+    except ValueError:
+        return None
+    return data if data.shape == (rows, columns) else None
+
+
+def read_csv(path: Path, columns: tuple[str, ...], ranges: Ranges | None = None) -> FloatArray:
+    """Read ``path`` into an (n, len(columns)) array, columns reordered to ``columns``.
+
+    ``ranges``: per column, the largest magnitude a measurement can have; beyond it the file
+    is rejected with the line (a 1e300 in one cell would otherwise poison every estimate).
+    """
+    try:
+        text = read_text(path, MAX_CSV_BYTES, regular_only=True)
+    except TextFileError as exc:
+        raise DatasetError(str(exc)) from None
+    # Split on \n only (as numpy does), so that line numbers agree with an editor's.
+    lines = text.split("\n")
+    if lines and lines[-1] == "":
+        lines.pop()
     if not lines:
         raise DatasetError(f"{path}:1: empty file, expected a header row")
-    header = [h.strip() for h in lines[0].split(",")]
+    header = [h.strip() for h in lines[0].rstrip("\r").split(",")]
     missing = [c for c in columns if c not in header]
     if missing:
         raise DatasetError(f"{path}:1: missing column(s) {', '.join(missing)}")
@@ -72,18 +150,20 @@ def read_csv(path: Path, columns: tuple[str, ...]) -> FloatArray:
     if len(lines) == 1:
         data = np.empty((0, len(header)))
     else:
-        try:
-            data = np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1, ndmin=2,
-                              dtype=np.float64)
-        except ValueError:
-            raise _bad_line(path, lines, len(header)) from None
-        if data.shape[0] != len(lines) - 1 or data.shape[1] != len(header):
-            raise _bad_line(path, lines, len(header))
+        fast = _fast_parse(text, len(lines[0]) + 1, len(lines) - 1, len(header))
+        data = fast if fast is not None else _parse_cells(path, lines, len(header))
     bad = ~np.isfinite(data)
     if bad.any():
         row, col = np.argwhere(bad)[0]
         raise DatasetError(
             f"{path}:{row + 2}: column {header[col]} is {float(data[row, col])!r}, must be finite")
+    for name, (limit, what) in (ranges or {}).items():
+        col = header.index(name)
+        beyond = np.abs(data[:, col]) > limit
+        if beyond.any():
+            row = int(np.argmax(beyond))
+            raise DatasetError(f"{path}:{row + 2}: column {name} is "
+                               f"{float(data[row, col])!r}, beyond {what}")
     order = [header.index(c) for c in columns]
     data = np.ascontiguousarray(data[:, order])
     if data.shape[0] > 1:
@@ -96,6 +176,20 @@ def read_csv(path: Path, columns: tuple[str, ...]) -> FloatArray:
     return data
 
 
+def read_poses(path: Path) -> FloatArray:
+    """``poses.csv`` as replay writes it (with standard deviations), or in the truth columns."""
+    try:
+        with path.open("rb") as f:
+            first = f.readline(64 * 1024)
+    except OSError as exc:
+        raise DatasetError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    try:
+        header = decode(path, first)
+    except TextFileError as exc:
+        raise DatasetError(str(exc)) from None
+    return read_csv(path, POSES_COLUMNS if "std_north_m" in header else TRUTH_COLUMNS)
+
+
 def write_csv(path: Path, columns: tuple[str, ...], data: FloatArray) -> None:
     """Write with 17 significant digits so that reading back gives the same floats."""
     if data.ndim != 2 or data.shape[1] != len(columns):
@@ -103,18 +197,33 @@ def write_csv(path: Path, columns: tuple[str, ...], data: FloatArray) -> None:
     np.savetxt(path, data, fmt="%.17g", delimiter=",", header=",".join(columns), comments="")
 
 
+def check_meta(meta: DatasetMeta) -> None:
+    """The configuration's rules for what the two share (daemon.limits), and the span."""
+    limits.check_origin(meta.origin, "origin")
+    limits.check_vehicle(meta.vehicle, "vehicle")
+    limits.check_sensors(meta.sensors, "sensors")
+    check_bounds("initial_heading_deg", meta.initial_heading_deg, {"min": -360.0, "max": 360.0})
+    check_bounds("alignment_start_s", meta.alignment_start_s, {"min": 0.0, "max": 1e9})
+    check_bounds("alignment_end_s", meta.alignment_end_s, {"min": 0.0, "max": 1e9})
+    if 0 < meta.alignment_end_s <= meta.alignment_start_s:
+        raise SchemaError("alignment_end_s", f"must be after alignment_start_s "
+                          f"({meta.alignment_start_s:g}), or 0 for none")
+
+
 def read_meta(path: Path) -> DatasetMeta:
     try:
-        with path.open("rb") as f:
-            raw = tomllib.load(f)
-    except OSError as exc:
-        raise DatasetError(f"{path}: cannot read: {exc.strerror}") from exc
+        text = read_text(path, MAX_META_BYTES, regular_only=True)
+        raw = tomllib.loads(text)
+    except TextFileError as exc:
+        raise DatasetError(str(exc)) from None
     except tomllib.TOMLDecodeError as exc:
         raise DatasetError(f"{path}: not valid TOML: {exc}") from exc
     try:
-        return build(DatasetMeta, raw)
+        meta = build(DatasetMeta, raw)
+        check_meta(meta)
     except SchemaError as exc:
         raise DatasetError(f"{path}: {exc}") from exc
+    return meta
 
 
 def write_meta(path: Path, meta: DatasetMeta) -> None:
@@ -125,6 +234,11 @@ def read_dataset(directory: Path) -> Dataset:
     """Read a dataset directory; ``truth.csv`` is optional, the rest are required."""
     if not directory.is_dir():
         raise DatasetError(f"{directory}: not a directory")
+    # meta.toml first: it holds the ranges the sensor files are checked against.
+    if not (directory / "meta.toml").exists():
+        raise DatasetError(f"{directory / 'meta.toml'}: missing (a dataset needs meta.toml)")
+    meta = read_meta(directory / "meta.toml")
+    ranges = sensor_ranges(meta)
     streams: dict[str, FloatArray] = {}
     for name, columns in STREAMS.items():
         path = directory / name
@@ -132,8 +246,7 @@ def read_dataset(directory: Path) -> Dataset:
             continue
         if not path.exists():
             raise DatasetError(f"{path}: missing (a dataset needs {name})")
-        streams[name] = read_csv(path, columns)
-    meta = read_meta(directory / "meta.toml")
+        streams[name] = read_csv(path, columns, ranges.get(name))
     return Dataset(imu=streams["imu.csv"], yaw_gyro=streams["yaw_gyro.csv"],
                    wheels=streams["wheels.csv"], meta=meta, truth=streams.get("truth.csv"))
 

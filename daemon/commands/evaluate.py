@@ -34,19 +34,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from daemon.dataset_files import DatasetError, read_csv
-    from fusion.dataset import POSES_COLUMNS, TRUTH_COLUMNS
+    from daemon.dataset_files import DatasetError, read_csv, read_poses
+    from fusion.dataset import TRUTH_COLUMNS
     from fusion.metrics import compute_metrics
 
     try:
-        with args.poses.open(encoding="utf-8") as f:
-            header = f.readline()
-        has_std = "std_north_m" in header
-        poses = read_csv(args.poses, POSES_COLUMNS if has_std else TRUTH_COLUMNS)
+        poses = read_poses(args.poses)
         truth = read_csv(args.truth, TRUTH_COLUMNS)
-        metrics = compute_metrics(poses, truth)
-    except (OSError, DatasetError, ValueError) as exc:
+    except DatasetError as exc:  # names the file and line
         print(f"aided-ins evaluate: {exc}", file=sys.stderr)
+        return EX_DATAERR
+    try:
+        metrics = compute_metrics(poses, truth)
+    except ValueError as exc:  # e.g. no time span in common: a property of the pair
+        print(f"aided-ins evaluate: {args.poses} against {args.truth}: {exc}", file=sys.stderr)
         return EX_DATAERR
     values = metrics.as_dict()
     if args.json:

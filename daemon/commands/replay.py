@@ -44,8 +44,12 @@ def run(args: argparse.Namespace) -> int:
     except DatasetError as exc:
         print(f"aided-ins replay: {exc}", file=sys.stderr)
         return EX_DATAERR
-    config = PipelineConfig.from_meta(dataset.meta, args.mode, mcra=not args.no_mcra,
-                                      free=args.free)
+    try:
+        config = PipelineConfig.from_meta(dataset.meta, args.mode, mcra=not args.no_mcra,
+                                          free=args.free)
+    except ValueError as exc:  # a rule of the pipeline's that meta.toml's checks do not have
+        print(f"aided-ins replay: {args.dataset / 'meta.toml'}: {exc}", file=sys.stderr)
+        return EX_DATAERR
     events = len(dataset.imu) + len(dataset.wheels) + len(dataset.yaw_gyro)
     progress = Progress(f"replay {args.mode}", float(events), enabled=not args.quiet)
     try:

@@ -10,7 +10,8 @@ from fusion.dataset import IMU_COLUMNS, Dataset, DatasetMeta, VehicleGeometry
 def make_dataset(with_truth: bool = True) -> Dataset:
     rng = np.random.default_rng(7)
     t = np.arange(20) / 200.0
-    imu = np.column_stack([t, rng.normal(size=(20, 6))])
+    # Within the sensors' ranges (meta.toml's figures; read_dataset checks them).
+    imu = np.column_stack([t, rng.normal(size=(20, 3)), 0.1 * rng.normal(size=(20, 3))])
     yaw = np.column_stack([t[::2], rng.normal(size=10) * 1e-3])
     wheels = np.column_stack([t[::2], rng.normal(size=(10, 2))])
     truth = np.column_stack([t, rng.normal(size=(20, 9))]) if with_truth else None
