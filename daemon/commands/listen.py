@@ -15,7 +15,7 @@ import time
 from collections import deque
 from typing import Any
 
-from daemon.exit_codes import EX_UNAVAILABLE
+from daemon.exit_codes import EX_UNAVAILABLE, EX_USAGE
 
 NAME = "listen"
 HELP = "print the poses and status a daemon publishes over zenoh, with their rates"
@@ -34,6 +34,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="exit after this many poses (default: run until interrupted)")
     parser.add_argument("--duration", type=float, default=0.0,
                         help="exit after this many seconds (default: run until interrupted)")
+    parser.add_argument("--wait", type=float, default=30.0, metavar="S",
+                        help="keep trying to reach the daemon for this long before giving up "
+                             "with exit 69 (default 30; 0: one try)")
+    tls = parser.add_argument_group("TLS and authentication (as the daemon's [zenoh] table)")
+    tls.add_argument("--tls-ca", default="", metavar="PEM",
+                     help="CA that signed the daemon's (or router's) certificate")
+    tls.add_argument("--tls-cert", default="", metavar="PEM",
+                     help="this listener's certificate, for a daemon that wants mutual TLS")
+    tls.add_argument("--tls-key", default="", metavar="PEM", help="its private key")
+    tls.add_argument("--user", default="", help="user name for zenoh user/password auth")
+    tls.add_argument("--password-file", default="", metavar="FILE",
+                     help="file whose first line is that user's password")
 
 
 def _summary(pose: dict[str, Any], rate_hz: float) -> str:
@@ -49,9 +61,26 @@ def _summary(pose: dict[str, Any], rate_hz: float) -> str:
 def run(args: argparse.Namespace) -> int:
     import zenoh
 
-    from daemon.zenoh_io import open_session
+    from daemon.config import ZenohAuth, ZenohSection, ZenohTls
+    from daemon.schema import SchemaError
+    from daemon.zenoh_config import check_zenoh, check_zenoh_files
+    from daemon.zenoh_io import open_configured
 
     endpoints = args.connect or ["tcp/127.0.0.1:7447"]
+    table = ZenohSection(
+        mode=args.mode, listen=[], connect=endpoints, prefix=args.prefix.rstrip("/"),
+        tls=ZenohTls(root_ca_certificate=args.tls_ca, certificate=args.tls_cert,
+                     private_key=args.tls_key, mutual=bool(args.tls_cert)),
+        auth=ZenohAuth(user=args.user, password_file=args.password_file))
+    try:
+        check_zenoh(table)
+        check_zenoh_files(table)
+    except SchemaError as exc:
+        names = {"connect": "--connect", "prefix": "--prefix", "tls": "--tls-*",
+                 "auth": "--user/--password-file"}
+        option = names.get(exc.key.split(".")[1].split("[")[0], exc.key)
+        print(f"aided-ins listen: {option}: {exc.rule}", file=sys.stderr)
+        return EX_USAGE
     prefix = args.prefix.rstrip("/")
     lock = threading.Lock()
     arrivals: deque[float] = deque(maxlen=2000)
@@ -84,11 +113,24 @@ def run(args: argparse.Namespace) -> int:
             what = "up" if sample.kind == zenoh.SampleKind.PUT else "gone"
             print(f"daemon {sample.key_expr} {what}", flush=True)
 
-    try:
-        session = open_session(args.mode, connect=endpoints)
-    except zenoh.ZError as exc:
-        print(f"aided-ins listen: cannot open zenoh session: {exc}", file=sys.stderr)
-        return EX_UNAVAILABLE
+    # The daemon may not be up yet (a consumer started with it, or before it): retry.
+    deadline = time.monotonic() + max(0.0, args.wait)
+    waiting = False
+    while True:
+        try:
+            session = open_configured(table, with_access=False)
+            break
+        except zenoh.ZError as exc:
+            if time.monotonic() >= deadline:
+                print(f"aided-ins listen: cannot reach {', '.join(endpoints)}"
+                      f"{f' within {args.wait:g} s' if args.wait > 0 else ''}: "
+                      f"{str(exc).split(' at /')[0]}", file=sys.stderr)
+                return EX_UNAVAILABLE
+            if not waiting:
+                print(f"waiting up to {args.wait:g} s for {', '.join(endpoints)}",
+                      file=sys.stderr, flush=True)
+                waiting = True
+            time.sleep(min(0.5, max(0.0, deadline - time.monotonic())))
     subs = [
         session.declare_subscriber(f"{prefix}/pose", on_pose),
         session.declare_subscriber(f"{prefix}/status", on_status),

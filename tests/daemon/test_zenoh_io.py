@@ -267,3 +267,44 @@ def test_listen_summary_prints_rate(peer_daemon: tuple[_Daemon, str]) -> None:
     assert "navigating" in lines[-1] and "N     10.25 E     -3.50" in lines[-1]
     rate = float(lines[-1].split("Hz")[0].split()[-1])
     assert 40 < rate < 110  # published every 10 ms plus the loop's own time
+
+
+def test_listen_waits_for_a_daemon_that_starts_later() -> None:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "daemon", "listen", "--connect", endpoint, "--prefix", "test/nav",
+         "--all", "--count", "3", "--wait", "30", "--duration", "40"],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    session = None
+    try:
+        time.sleep(2.0)  # the listener is up and finds nobody
+        assert proc.poll() is None, proc.communicate()
+        session = open_session("peer", listen=[endpoint])
+        nav = NavZenoh(session, "test/nav", lambda: b"{}", lambda _r: None)
+        est = make_estimate()
+        seq = 0
+        while proc.poll() is None and seq < 2000:
+            nav.publish_pose(encode_pose(est, seq, 0.0))
+            seq += 1
+            time.sleep(0.02)
+        out, err = proc.communicate(timeout=20)
+        nav.close()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        if session is not None:
+            session.close()
+    assert proc.returncode == 0, err
+    assert "waiting up to 30 s" in err
+    assert len([line for line in out.splitlines() if line.startswith("{")]) >= 3
+
+
+def test_listen_gives_up_after_its_wait() -> None:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    t0 = time.monotonic()
+    proc = subprocess.run([sys.executable, "-m", "daemon", "listen", "--connect", endpoint,
+                           "--wait", "1.5"], cwd=ROOT, capture_output=True, text=True,
+                          timeout=30)
+    assert proc.returncode == 69, proc.stderr
+    assert time.monotonic() - t0 >= 1.5
+    assert f"cannot reach {endpoint} within 1.5 s" in proc.stderr
