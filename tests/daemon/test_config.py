@@ -1,20 +1,56 @@
 """Configuration: the example passes, every rule fails with the key named, exit 78."""
 
+import ipaddress
+import tomllib
 from pathlib import Path
 
 import pytest
 
 from daemon.cli import main
-from daemon.config import ConfigError, config_from_dict, default_config, load_config
+from daemon.config import (
+    Config,
+    ConfigError,
+    check_files,
+    config_from_dict,
+    default_config,
+    load_config,
+)
+from daemon.zenoh_names import parse_endpoint
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "systemd" / "aided-ins.toml"
 
 
+def _example() -> Config:
+    with EXAMPLE.open("rb") as f:
+        return config_from_dict(tomllib.load(f), str(EXAMPLE))
+
+
 def test_example_file_passes_and_sets_truck_values():
-    cfg = load_config(EXAMPLE)
+    # Every rule but the files: its certificates exist only on the truck.
+    cfg = _example()
     assert cfg.devices.imu.port == "/dev/dmars"
     assert cfg.devices.wheels.interface == "socketcan"
     assert cfg.fusion.mcra.frame_len == 700
+    with pytest.raises(ConfigError, match=r"zenoh\.tls\.root_ca_certificate: /etc/aided-ins/"
+                       r"tls/ca\.pem: no such file"):
+        check_files(cfg, str(EXAMPLE))
+
+
+def test_example_truck_zenoh_is_locked_down():
+    z = _example().zenoh
+    hosts = [ipaddress.ip_address(parse_endpoint(e, listen=True).host) for e in z.listen]
+    assert hosts and all(h.is_private and not h.is_unspecified and not h.is_loopback
+                         for h in hosts)
+    assert all(e.startswith("tls/") for e in z.listen) and z.tls.mutual
+    assert z.access.enabled and z.access.set_pose_cert_common_names
+    assert not z.multicast_scouting
+    # The unit lets IP through only to the network the daemon listens on (and this host).
+    unit = (EXAMPLE.parent / "aided-ins.service").read_text().splitlines()
+    assert "IPAddressDeny=any" in unit
+    allowed = next(line for line in unit if line.startswith("IPAddressAllow=")).split("=")[1]
+    nets = [ipaddress.ip_network(a) for a in allowed.split() if a != "localhost"]
+    assert all(any(h in n for n in nets) for h in hosts)
+    assert not any(n.prefixlen == 0 for n in nets)
 
 
 def test_defaults_run_the_bench():
@@ -107,7 +143,9 @@ def test_missing_file(tmp_path):
 
 
 def test_check_config_command_exit_codes(tmp_path, capsys):
-    assert main(["check-config", str(EXAMPLE)]) == 0
+    good = tmp_path / "good.toml"
+    good.write_text("version = 1\n")
+    assert main(["check-config", str(good)]) == 0
     assert "ok" in capsys.readouterr().out
     bad = tmp_path / "bad.toml"
     bad.write_text("version = 1\n[fusion]\nmode = 'magic'\n")
