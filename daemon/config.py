@@ -205,13 +205,15 @@ _REMOVED_KEYS = {
 }
 
 
-def _check_removed(data: dict[str, object]) -> None:
+def _check_removed(data: dict[str, object], drop: bool) -> None:
     for path, why in _REMOVED_KEYS.items():
-        node: object = data
-        for name in path:
-            node = node.get(name) if isinstance(node, dict) else None
-        if node is not None:
-            raise SchemaError(".".join(path), why)
+        parent: object = data
+        for name in path[:-1]:
+            parent = parent.get(name) if isinstance(parent, dict) else None
+        if isinstance(parent, dict) and path[-1] in parent:
+            if not drop:
+                raise SchemaError(".".join(path), why)
+            del parent[path[-1]]
 
 
 def _check_mcra(cfg: Config) -> None:
@@ -259,10 +261,14 @@ def _check_cross_rules(cfg: Config) -> None:
     check_zenoh(cfg.zenoh)
 
 
-def config_from_dict(data: dict[str, object], source: str = "<config>") -> Config:
-    """Validate parsed TOML: every rule that needs no file but the configuration itself."""
+def config_from_dict(data: dict[str, object], source: str = "<config>", *,
+                     drop_removed: bool = False) -> Config:
+    """Validate parsed TOML: every rule that needs no file but the configuration itself.
+
+    ``drop_removed``: ignore keys that were removed (a recording made before keeps replaying).
+    """
     try:
-        _check_removed(data)
+        _check_removed(data, drop_removed)
         cfg = build(Config, data)
         _check_cross_rules(cfg)
     except SchemaError as exc:

@@ -87,7 +87,8 @@ def config_of(metadata: dict[str, str], source: str) -> Config:
     if text is None:
         raise RecordingError(f"{source}: no aided-ins configuration in the metadata")
     try:
-        return config_from_dict(tomllib.loads(text), f"{source} (recorded configuration)")
+        return config_from_dict(tomllib.loads(text), f"{source} (recorded configuration)",
+                                drop_removed=True)
     except tomllib.TOMLDecodeError as exc:
         raise RecordingError(f"{source}: recorded configuration is not TOML: {exc}") from exc
 

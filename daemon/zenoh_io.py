@@ -12,7 +12,11 @@ configured prefix (default ``truck/nav``):
   optional, at least one) sets the initial or a corrected pose
 - optionally the pose as ROS 2 ``nav_msgs/Odometry`` CDR on a configured key
 
-Zenoh runs its own threads; the callbacks here only copy data into the daemon's queue.
+Zenoh runs its own threads; the callbacks here only copy data into the daemon's queue, and
+``set_pose`` goes through :class:`daemon.messages.SetPoseInbox` first (counted, parsed within a
+rate budget, logged as a summary), so a flood costs a counter and not the fusion thread's time.
+TLS, authentication and access rules come from the ``[zenoh]`` table
+(:mod:`daemon.zenoh_config`); :func:`open_configured` opens a session from it.
 """
 
 from __future__ import annotations

@@ -42,6 +42,7 @@ def run(args: argparse.Namespace) -> int:
 
     import zenoh
 
+    from daemon.schema import SchemaError
     from daemon.service import DeviceConfigError, Service
 
     try:
@@ -62,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"aided-ins: zenoh: {exc}", file=sys.stderr)
         service.close()
         return EX_UNAVAILABLE
-    except DeviceConfigError as exc:
+    except (DeviceConfigError, SchemaError) as exc:  # e.g. a password file gone since the check
         print(f"aided-ins: configuration error: {exc}", file=sys.stderr)
         service.close()
         return EX_CONFIG

@@ -153,3 +153,10 @@ def test_check_config_command_exit_codes(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "fusion.mode" in err
     assert err.count("\n") == 1  # one clear message
+
+
+def test_removed_key_is_explained_or_dropped_for_old_recordings():
+    data = {"version": 1, "devices": {"wheels": {"counter_bits": 16}}}
+    with pytest.raises(ConfigError, match=r"devices\.wheels\.counter_bits: removed: the DBC"):
+        config_from_dict(data)
+    assert config_from_dict(data, drop_removed=True).devices.wheels.message
