@@ -81,7 +81,10 @@ class Estimate:
     ``latitude_rad, longitude_rad, height_m`` (WGS-84). Velocity NED ``vn, ve, vd`` in m/s.
     Attitude body (FRD) -> NED as quaternion ``qw, qx, qy, qz`` and ZYX Euler angles
     ``roll_rad, pitch_rad, yaw_rad``. One-sigma standard deviations of each position
-    (m), velocity (m/s) and attitude (rad) component.
+    (m), velocity (m/s) and attitude (rad) component. ``rate_*_rad_s``: the body's angular rate
+    (FRD, rad/s: the newest gyro sample less the estimated biases, Earth rate included) and
+    ``std_rate_rad_s`` its one sigma per axis (gyro noise at the sample rate and the bias's
+    uncertainty).
     """
 
     t: float
@@ -111,3 +114,7 @@ class Estimate:
     std_pitch_rad: float
     std_yaw_rad: float
     state: NavState = NavState.NAVIGATING
+    rate_x_rad_s: float = 0.0
+    rate_y_rad_s: float = 0.0
+    rate_z_rad_s: float = 0.0
+    std_rate_rad_s: float = 0.0

@@ -21,8 +21,9 @@ _DEG = math.pi / 180.0
 
 class Pose:
     """Time (s), NED position about the origin (m), NED velocity (m/s), ZYX attitude (rad),
-    their one-sigma standard deviations, the attitude quaternion (body FRD -> NED) and the
-    geodetic position (rad, m above the ellipsoid)."""
+    their one-sigma standard deviations, the attitude quaternion (body FRD -> NED), the
+    geodetic position (rad, m above the ellipsoid) and the body rate (FRD, rad/s) with its
+    one sigma."""
 
     t: float
     north_m: float
@@ -50,6 +51,10 @@ class Pose:
     latitude_rad: float
     longitude_rad: float
     height_m: float
+    rate_x_rad_s: float
+    rate_y_rad_s: float
+    rate_z_rad_s: float
+    std_rate_rad_s: float
 
     def __init__(self) -> None:
         self.t = self.north_m = self.east_m = self.down_m = 0.0
@@ -60,6 +65,7 @@ class Pose:
         self.std_roll_rad = self.std_pitch_rad = self.std_yaw_rad = 0.0
         self.qw, self.qx, self.qy, self.qz = 1.0, 0.0, 0.0, 0.0
         self.latitude_rad = self.longitude_rad = self.height_m = 0.0
+        self.rate_x_rad_s = self.rate_y_rad_s = self.rate_z_rad_s = self.std_rate_rad_s = 0.0
 
     def is_finite(self) -> bool:
         # One check for all: a NaN or infinity anywhere makes the sum non-finite.
@@ -76,7 +82,8 @@ class Pose:
                         self.qx, self.qy, self.qz, self.roll_rad, self.pitch_rad, self.yaw_rad,
                         self.std_north_m, self.std_east_m, self.std_down_m, self.std_vn,
                         self.std_ve, self.std_vd, self.std_roll_rad, self.std_pitch_rad,
-                        self.std_yaw_rad, state)
+                        self.std_yaw_rad, state, self.rate_x_rad_s, self.rate_y_rad_s,
+                        self.rate_z_rad_s, self.std_rate_rad_s)
 
     def row(self) -> list[float]:
         """The ``poses.csv`` row (POSES_COLUMNS order, angles in degrees)."""

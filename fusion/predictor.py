@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 
 from fusion.earth import LocalFrame, earth_rate, transport_rate
-from fusion.ekf import BA0
+from fusion.ekf import BA0, BG0
 from fusion.navfilter import NavFilter
 from fusion.pose import Pose
 from fusion.published_sigma import published_sigmas
@@ -175,6 +175,10 @@ class OutputPredictor:
         self._amb = accel_bias_std  # horizontal accelerometer-bias sigma (m/s²)
         self._std_t = -math.inf
         self._std_dirty = True
+        # The newest raw sample's rate less the bias estimates (FRD, rad/s), and its sigma.
+        self._wx = self._wy = self._wz = 0.0
+        self._rate_std = 0.0
+        self._imu_rate_hz = imu_rate_hz
 
     def start(self, k: int, t: float) -> None:
         """Navigation starts at raw sample ``k``: nothing is integrated yet."""
@@ -209,6 +213,7 @@ class OutputPredictor:
         rw, rx, ry, rz = quat_mul(qw, qx, qy, qz, pw, px, py, pz)
         e.qw, e.qx, e.qy, e.qz = quat_normalized(rw, rx, ry, rz)
         e.t = t
+        self._wx, self._wy, self._wz = gx - bg[0], gy - bg[1], gz - bg[2]
 
     def rebase(self, filt: NavFilter) -> None:
         """Take the filter's state at ``j`` as the base."""
@@ -246,9 +251,14 @@ class OutputPredictor:
             _, pitch, yaw_now = nav.euler()
             self._std = published_sigmas(filt.ekf.horizon(self.horizon_s), pitch, yaw_now,
                                          self._pred_var)
+            fp = filt.config.filter
+            P = filt.ekf.P
             if filt.extended:
-                P = filt.ekf.P
                 self._amb = math.sqrt(max(P[BA0, BA0], P[BA0 + 1, BA0 + 1], 0.0))
+                bias_var = max(P[BG0, BG0], P[BG0 + 1, BG0 + 1], P[BG0 + 2, BG0 + 2], 0.0)
+            else:  # no bias states: the datasheet's
+                bias_var = fp.gyro_bias * fp.gyro_bias
+            self._rate_std = math.sqrt(bias_var + fp.gyro_arw * fp.gyro_arw * self._imu_rate_hz)
             self._std_dirty = False
             self._std_t = filt.tj
         b = self._base
@@ -316,6 +326,8 @@ class OutputPredictor:
         new.latitude_rad = b.lat + dn / b.rmh
         new.longitude_rad = b.lon + de / b.rnh_cos
         new.height_m = b.h - dd
+        new.rate_x_rad_s, new.rate_y_rad_s, new.rate_z_rad_s = self._wx, self._wy, self._wz
+        new.std_rate_rad_s = self._rate_std
         if not new.is_finite():
             return False
         self.pose = new
