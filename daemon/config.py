@@ -96,12 +96,16 @@ class FusionSection:
 
 @dataclass(slots=True)
 class InitialPose:
-    """Where the truck starts (a surveyed point and heading); every key is required here."""
+    """Where the truck starts (a surveyed point and heading) and how well that is known; the
+    four position and heading keys are required here."""
 
     latitude_deg: float = field(metadata={"min": -90.0, "max": 90.0})
     longitude_deg: float = field(metadata={"min": -180.0, "max": 180.0})
     height_m: float = field(metadata={"min": -1000.0, "max": 10000.0})
     heading_deg: float = field(metadata={"min": -360.0, "max": 360.0})
+    # One sigma; also what a set_pose correction is known to.
+    position_std_m: float = field(default=0.01, metadata={"gt": 0.0, "max": 1e6})
+    heading_std_deg: float = field(default=0.05, metadata={"gt": 0.0, "max": 180.0})
 
 
 def _bench_pose() -> InitialPose:

@@ -207,6 +207,10 @@ def check_meta(meta: DatasetMeta) -> None:
     limits.check_vehicle(meta.vehicle, "vehicle")
     limits.check_sensors(meta.sensors, "sensors")
     check_bounds("initial_heading_deg", meta.initial_heading_deg, {"min": -360.0, "max": 360.0})
+    check_bounds("initial_position_std_m", meta.initial_position_std_m,
+                 {"gt": 0.0, "max": 1e6})
+    check_bounds("initial_heading_std_deg", meta.initial_heading_std_deg,
+                 {"gt": 0.0, "max": 180.0})
     check_bounds("alignment_start_s", meta.alignment_start_s, {"min": 0.0, "max": 1e9})
     check_bounds("alignment_end_s", meta.alignment_end_s, {"min": 0.0, "max": 1e9})
     if 0 < meta.alignment_end_s <= meta.alignment_start_s:

@@ -28,6 +28,9 @@ VEHICLE_BOUNDS: Mapping[str, Bound] = {
     "imu_down_m": {"min": -5.0, "max": 5.0},
     "ticks_per_rev": {"min": 1, "max": 1 << 24},
     "max_speed_mps": {"gt": 0.0, "max": 100.0},
+    "max_accel_mps2": {"gt": 0.0, "max": 100.0},
+    "nhc_lateral_std_mps": {"gt": 0.0, "max": 10.0},
+    "nhc_vertical_std_mps": {"gt": 0.0, "max": 10.0},
 }
 
 # Rates: the range of devices a truck carries (a 200 Hz DMARS, a 1 kHz binary KVH). Noise and
@@ -52,6 +55,8 @@ SENSOR_BOUNDS: Mapping[str, Bound] = {
     "gyro_range_deg_s": {"min": 1.0, "max": 20000.0},
     "accel_range_mps2": {"min": 1.0, "max": 2000.0},
     "yaw_gyro_range_deg_s": {"min": 1.0, "max": 20000.0},
+    "accel_vibration_mps2_sqrt_hz": {"min": 0.0, "max": 10.0},
+    "gyro_vibration_rad_s_sqrt_hz": {"min": 0.0, "max": 1.0},
 }
 
 ORIGIN_BOUNDS: Mapping[str, Bound] = {

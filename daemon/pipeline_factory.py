@@ -9,15 +9,18 @@ from __future__ import annotations
 from daemon.config import Config
 from daemon.timescale import TimeScale
 from fusion.ekf import FilterParams
+from fusion.navstate import Prior
 from fusion.pipeline import Pipeline, PipelineConfig
 
 
-def pipeline_from_config(cfg: Config, time_scale: TimeScale | None = None) -> Pipeline:
+def pipeline_from_config(cfg: Config, time_scale: TimeScale | None = None,
+                         prior: Prior | None = None) -> Pipeline:
     """``time_scale``: the bench's; host delays count that many times more device time, so the
-    reorder window grows with it (1 on a truck)."""
+    reorder window grows with it (1 on a truck). ``prior``: a saved state to start from."""
     pose = cfg.initial_pose
     pc = PipelineConfig(
-        filter=FilterParams.from_specs(cfg.sensors, cfg.fusion.mode),
+        filter=FilterParams.from_specs(cfg.sensors, cfg.fusion.mode, cfg.vehicle,
+                                       pose.position_std_m, pose.heading_std_deg),
         vehicle=cfg.vehicle,
         origin_latitude_deg=pose.latitude_deg,
         origin_longitude_deg=pose.longitude_deg,
@@ -30,4 +33,4 @@ def pipeline_from_config(cfg: Config, time_scale: TimeScale | None = None) -> Pi
     )
     if time_scale is not None:
         pc.reorder_window_s = time_scale.device_duration(pc.reorder_window_s)
-    return Pipeline(pc)
+    return Pipeline(pc, prior=prior)

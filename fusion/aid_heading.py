@@ -4,12 +4,13 @@ The KVH measures the rate about the vehicle's z axis; integrated (eq. 27, ``γ̇
 the Earth and transport rates taken out and the body's roll and pitch taken into account) it is
 a heading reference whose error grows only with the KVH's bias and noise. The observation is the
 INS yaw minus that heading (eq. 28). In the extended mode the KVH's bias and the integrated
-heading's error are states, so the heading reference is not treated as white.
+heading's error are states, so the heading reference is not treated as white; the paper mode
+has neither, so the reference's variance grows with the time since it was anchored (its angle
+random walk and its datasheet bias), and that is its R.
 
-Compiled with mypyc at install (``setup.py``): its classes cannot be subclassed or given new
-attributes from interpreted code, and replacing one of its functions at run time (a test's
-monkeypatch) does not change the compiled modules that call it. Edited, it runs interpreted
-until the next install (``fusion/__init__.py``).
+A KVH sample that disagrees with the IMU's z gyro over the same interval by more than their
+noise and biases allow is no measurement (a corrupted line that still parsed): it is rejected
+before it reaches the integral (:meth:`KvhHeading.plausible`).
 """
 
 from __future__ import annotations
@@ -34,16 +35,39 @@ class KvhHeading:
     bias_rad_s: float
     rate_sum: float
     samples: float
+    anchor_t: float
+    anchor_var: float
+    extra_drift: float
 
     def __init__(self) -> None:
         self.yaw_rad = self.t = self.rate = self.bias_rad_s = 0.0
         self.seen = False
         self.rate_sum = self.samples = 0.0
+        self.anchor_t = 0.0
+        self.anchor_var = 0.0
+        # A bias step seen by the yaw-gyro monitor (rad/s): the reference drifts this fast.
+        self.extra_drift = 0.0
 
-    def start(self, yaw_rad: float, t: float) -> None:
+    def start(self, yaw_rad: float, t: float, var: float) -> None:
+        """Anchor the integral at ``yaw_rad`` (known to ``var``) at ``t``."""
         self.yaw_rad = yaw_rad
         self.t = t
         self.seen = False
+        self.anchor_t = t
+        self.anchor_var = var
+
+    def plausible(self, rate: float, imu_rate_z: float, imu_spread: float, fp: FilterParams
+                  ) -> bool:
+        """Whether a KVH rate can be the same rotation the IMU's z gyro measured over its
+        interval (``imu_rate_z``, bias-corrected; ``imu_spread``: how much the IMU's rate
+        changed over it). The tolerance: six sigma of both gyros' white noise over one KVH
+        interval, both biases at their datasheet figures, the rate change, and 1 % of the rate
+        for their scale factors."""
+        dt = 1.0 / fp.kvh_rate_hz
+        noise = math.sqrt(fp.gyro_arw ** 2 / dt + fp.kvh_arw ** 2 / dt)
+        tol = (6.0 * noise + 3.0 * (fp.gyro_bias + fp.kvh_bias) + imu_spread
+               + 0.01 * abs(imu_rate_z))
+        return abs(rate - self.bias_rad_s - imu_rate_z) <= tol
 
     def add(self, t: float, rate: float, nav: Strapdown, wy: float) -> None:
         """One KVH sample (the mean rate since the previous one, rate or incremental mode);
@@ -68,20 +92,32 @@ class KvhHeading:
     def fresh(self, t: float, stale_s: float) -> bool:
         return self.seen and t - self.t <= stale_s
 
+    def heading_at(self, t: float) -> float:
+        """The integrated heading carried to ``t`` at the last rate."""
+        return self.yaw_rad + self.rate * (t - self.t)
+
     def measurement(self, nav: Strapdown, t: float, fp: FilterParams, states: int
-                    ) -> tuple[float, FloatArray, float]:
-        """(z, H row, R) at the INS state's time ``t``: INS yaw minus the KVH heading carried
+                    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(z, H, R) at the INS state's time ``t``: INS yaw minus the KVH heading carried
         to ``t`` (eq. 28), H on the heading error (-φ_D, and the tilt's share of it)."""
         _roll, pitch, yaw = nav.euler()
-        yaw_k = self.yaw_rad + self.rate * (t - self.t)
-        z = math.remainder(yaw - yaw_k, 2.0 * math.pi)
+        z = np.array([math.remainder(yaw - self.heading_at(t), 2.0 * math.pi)])
         h = np.zeros((1, states))
+        # One KVH interval of its white noise: the interpolation to t.
+        r = fp.kvh_arw ** 2 / fp.kvh_rate_hz
         if fp.extended:
             tp = math.tan(pitch)
             h[0, A0] = -tp * math.cos(yaw)
             h[0, A0 + 1] = -tp * math.sin(yaw)
             h[0, A0 + 2] = -1.0
             h[0, EK] = -1.0
-            return z, h, fp.kvh_yaw_std ** 2
+            return z, h, np.array([[r]])
         h[0, A0 + 2] = -1.0
-        return z, h, fp.yaw_std ** 2
+        return z, h, np.array([[r + self.drift_var(t, fp)]])
+
+    def drift_var(self, t: float, fp: FilterParams) -> float:
+        """The variance of the integrated heading's own error since its anchor: the anchor's,
+        the angle random walk and the datasheet bias over the time since."""
+        dt = max(t - self.anchor_t, 0.0)
+        drift = max(fp.kvh_bias, self.extra_drift)
+        return self.anchor_var + fp.kvh_arw ** 2 * dt + (drift * dt) ** 2

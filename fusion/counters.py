@@ -19,18 +19,27 @@ class Counters:
     imu_nonfinite: int = 0
     imu_backwards: int = 0
     imu_gaps: int = 0
+    imu_out_of_range: int = 0
     yaw: int = 0
     yaw_invalid: int = 0
     yaw_late: int = 0
     yaw_backwards: int = 0
+    yaw_out_of_range: int = 0
+    yaw_implausible: int = 0
     wheels: int = 0
     wheels_invalid: int = 0
     wheels_late: int = 0
     wheels_backwards: int = 0
+    wheels_implausible: int = 0
     filter_steps: int = 0
     updates: int = 0
     updates_gated: int = 0
     zupts: int = 0
+    resets: int = 0
+    full_resets: int = 0
+    gaps_bridged: int = 0
+    scale_bounded: int = 0
+    restarts: int = 0
     published: int = 0
     nonfinite_estimates: int = 0
 

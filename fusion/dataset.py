@@ -54,6 +54,13 @@ class VehicleGeometry:
     ticks_per_rev: int = 2048
     # The fastest the truck can go (m/s): a wheel speed beyond it is no measurement.
     max_speed_mps: float = 45.0
+    # The largest acceleration it can have (braking, cornering; m/s²): what the IMU could
+    # have shown during an outage, which bounds the error of bridging it.
+    max_accel_mps2: float = 6.0
+    # How far the body violates the vehicle constraint (one sigma, m/s): sideways and
+    # vertical velocity of the rear-axle centre (tyre scrub, suspension travel, bumps).
+    nhc_lateral_std_mps: float = 0.05
+    nhc_vertical_std_mps: float = 0.3
 
 
 @dataclass(slots=True)
@@ -87,6 +94,11 @@ class SensorSpecs:
     gyro_range_deg_s: float = 90.0
     accel_range_mps2: float = 19.6
     yaw_gyro_range_deg_s: float = 375.0
+    # The installed IMU's vibration and what noise reduction leaves of it, as a white
+    # acceleration noise density (m/s²/√Hz) beyond the datasheet's velocity random walk.
+    accel_vibration_mps2_sqrt_hz: float = 0.002
+    # The same for the gyros (rad/s/√Hz): road and engine vibration on the installed IMU.
+    gyro_vibration_rad_s_sqrt_hz: float = 1e-4
 
 
 @dataclass(slots=True)
@@ -95,6 +107,9 @@ class DatasetMeta:
 
     origin: Origin = field(default_factory=Origin)
     initial_heading_deg: float = 0.0
+    # How well the start pose is known (one sigma): position (m) and heading (deg).
+    initial_position_std_m: float = 0.01
+    initial_heading_std_deg: float = 0.05
     alignment_start_s: float = 0.0
     alignment_end_s: float = 0.0
     vehicle: VehicleGeometry = field(default_factory=VehicleGeometry)

@@ -6,6 +6,10 @@ the raw stream is ``reorder_window_s`` past it, so every aiding sample up to ``t
 arrived, whatever thread it came from. Aiding samples wait in their own queues and are handed
 out in time order (wheels before the KVH at equal times) up to each filter time.
 
+An IMU outage breaks the denoiser's frames: a frame that spans it joins two stretches of
+signal as if they were one, and what MCRA removes there is no noise. The samples whose frames
+touch an outage (``delay`` either side of it) reach the filter raw.
+
 Rules, each counted in :class:`fusion.counters.Counters`: an invalid or non-finite aiding sample
 is dropped (``*_invalid``); one not newer than the previous of its kind is dropped
 (``*_backwards``); one not newer than the filter is too late to be fused (``*_late``).
@@ -59,8 +63,9 @@ class DelayedHorizon:
         self.delay = int(denoiser.latency_samples)
         self.window_s = reorder_window_s
         self.counters = counters
-        # Raw samples waiting for the filter: (k, t, gx, gy, gz); denoised accelerations.
-        self._raw: deque[tuple[int, float, float, float, float]] = deque()
+        # Raw samples waiting for the filter: (k, t, ax, ay, az, gx, gy, gz); denoised
+        # accelerations.
+        self._raw: deque[tuple[int, float, float, float, float, float, float, float]] = deque()
         self._den: deque[tuple[float, float, float]] = deque()
         self._den_next = 0  # raw index of the next denoised sample to arrive
         self._wheel_q: deque[tuple[float, float, float]] = deque()
@@ -69,6 +74,10 @@ class DelayedHorizon:
         self._yaw_last_t = -math.inf
         # The filter's time: aiding samples up to it can no longer be fused.
         self.filter_t = -math.inf
+        # Raw indices around the last outage whose denoised samples are not used.
+        self._raw_from = -1
+        self._raw_until = -1
+        self._last_k_t = (-1, -math.inf)
 
     # ---- IMU --------------------------------------------------------------------------------
     def warm(self, ax: float, ay: float, az: float) -> None:
@@ -77,9 +86,13 @@ class DelayedHorizon:
             self._den_next += 1
 
     def add_imu(self, k: int, t: float, ax: float, ay: float, az: float, gx: float, gy: float,
-                gz: float, first_k: int) -> None:
+                gz: float, first_k: int, max_gap_s: float) -> None:
         """Raw sample ``k``; denoised samples from ``first_k`` on are kept for the filter."""
-        self._raw.append((k, t, gx, gy, gz))
+        last_k, last_t = self._last_k_t
+        if self.delay and last_k >= 0 and t - last_t > max_gap_s:
+            self._raw_from, self._raw_until = k - self.delay, k + self.delay
+        self._last_k_t = (k, t)
+        self._raw.append((k, t, ax, ay, az, gx, gy, gz))
         out = self.denoiser.push_sample([ax, ay, az])
         if out.shape[0]:
             for a in out.tolist():
@@ -95,9 +108,29 @@ class DelayedHorizon:
 
     def pop(self) -> tuple[int, float, float, float, float, float, float, float]:
         """The next filter step's sample: k, t, denoised specific force, raw rates."""
-        rk, rt, gx, gy, gz = self._raw.popleft()
+        rk, rt, ax, ay, az, gx, gy, gz = self._raw.popleft()
         fx, fy, fz = self._den.popleft()
+        if self._raw_from <= rk < self._raw_until:
+            return rk, rt, ax, ay, az, gx, gy, gz
         return rk, rt, fx, fy, fz, gx, gy, gz
+
+    def lookahead(self, span_s: float) -> tuple[list[float], list[tuple[float, float]]]:
+        """What waits beyond the filter over the next ``span_s``: the raw IMU samples' mean
+        (t first, ax, ay, az, gx, gy, gz; empty if none) and the wheel samples (t, mean rate of
+        both wheels). After an outage this levels the attitude again (``NavFilter.bridge``)."""
+        sums = [0.0] * 7
+        n = 0
+        t_end = -math.inf
+        for _rk, rt, ax, ay, az, gx, gy, gz in self._raw:
+            if n == 0:
+                t_end = rt + span_s
+            elif rt > t_end:
+                break
+            for i, v in enumerate((rt, ax, ay, az, gx, gy, gz)):
+                sums[i] += v
+            n += 1
+        wheels = [(t, 0.5 * (left + right)) for t, left, right in self._wheel_q if t <= t_end]
+        return ([v / n for v in sums] if n else []), wheels
 
     # ---- aiding -----------------------------------------------------------------------------
     def accept_yaw(self, t: float, rate: float, valid: bool) -> bool:
@@ -147,6 +180,14 @@ class DelayedHorizon:
         while self._yaw_q and self._yaw_q[0][0] <= t:
             self._yaw_q.popleft()
             self.counters.yaw_late += 1
+
+    def restart(self) -> None:
+        """The filter is gone (it failed): what waited for it is dropped."""
+        self._raw.clear()
+        self._den.clear()
+        self._wheel_q.clear()
+        self._yaw_q.clear()
+        self.filter_t = -math.inf
 
     def has_aiding(self, t: float) -> bool:
         wq, yq = self._wheel_q, self._yaw_q

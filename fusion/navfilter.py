@@ -1,80 +1,116 @@
 """The filter step (DESIGN.md 4.3): strapdown on the delayed sample, covariance propagation,
-and the fusion of the aiding samples up to its time.
+the fusion of the aiding sources, and the recovery from faults.
 
 :class:`NavFilter` owns the nominal state (the strapdown), the error-state covariance
 (:class:`fusion.ekf.ErrorStateEkf`), the bias estimates and the aiding windows. Each
-:meth:`step` advances the strapdown by one denoised IMU sample; wheel and KVH samples are
-added to their windows as the horizon hands them out, and every ``update_every`` wheel
-samples (or, with the wheels silent, every ``2 × update_every`` KVH samples) one update fuses
-the window's observations (:mod:`fusion.aid_wheels`, :mod:`fusion.aid_heading`,
-:mod:`fusion.aid_zupt`) and feeds the estimated errors back (the error state is reset to zero).
-
-Compiled with mypyc at install (``setup.py``): its classes cannot be subclassed or given new
-attributes from interpreted code, and replacing one of its functions at run time (a test's
-monkeypatch) does not change the compiled modules that call it. Edited, it runs interpreted
-until the next install (``fusion/__init__.py``).
+:meth:`step` advances the strapdown by one denoised IMU sample; wheel and KVH samples are added
+to their windows as the horizon hands them out, and every update period (filter time) one
+update tests and fuses each source on its own (:mod:`fusion.aid_wheels`,
+:mod:`fusion.aid_heading`, :mod:`fusion.aid_zupt`), feeds the estimated errors back (the error
+state is zero again) and lets :mod:`fusion.integrity`'s rules reset what stays rejected. An
+IMU outage is bridged by dead reckoning (:meth:`bridge`).
 """
 
 from __future__ import annotations
 
+import logging
 import math
+from collections import deque
 
 import numpy as np
 from numpy.typing import NDArray
 
 from fusion import aid_zupt
 from fusion.aid_heading import KvhHeading
-from fusion.aid_wheels import WheelWindow, body_velocity
+from fusion.aid_wheels import WheelWindow, body_velocity, lever_m, nhc_measurement
 from fusion.counters import Counters
+from fusion.dead_reckoning import DeadReckoning
 from fusion.earth import A_M, earth_rate
-from fusion.ekf import BA0, BG0, BK, EK, SC, ErrorStateEkf
+from fusion.ekf import A0, BA0, BG0, BK, CHI2_GATE, EK, P0, SC, V0, ErrorStateEkf
+from fusion.gyro_monitor import YawGyroMonitor
+from fusion.horizon import YAW_GYRO
+from fusion.integrity import SOURCES, AidSource
+from fusion.odometry import axle_speed, imu_velocity
 from fusion.pipeline_config import PipelineConfig
+from fusion.rotation import euler_quat, quat_mul
+from fusion.start import fit_speed, level
 from fusion.strapdown import Strapdown
 
+log = logging.getLogger(__name__)
+
 FloatArray = NDArray[np.float64]
+
+# The paper mode's "follow" factor: process noise this many times the aid's variance per
+# update period, so the 9-state filter does not average a correlated aiding error down.
+_FOLLOW = 10.0
 
 
 class NavFilter:
     """The delayed filter: state at raw IMU index ``j``, time ``tj``."""
 
     def __init__(self, config: PipelineConfig, counters: Counters, nav: Strapdown,
-                 ekf: ErrorStateEkf, gyro_bias: list[float], kvh_bias_rad_s: float,
-                 kvh_heading_rad: float, k: int, t: float) -> None:
+                 ekf: ErrorStateEkf, gyro_bias: list[float], accel_bias: list[float],
+                 kvh_bias_rad_s: float, scale: float, kvh_heading_rad: float, k: int,
+                 t: float) -> None:
         self.config = config
         self.counters = counters
         self.nav = nav
         self.ekf = ekf
+        self.fp = config.filter
         self.extended = config.filter.extended
         # Bias estimates (rad/s, m/s²), odometer scale-factor error.
         self.bg = list(gyro_bias)
-        self.ba = [0.0, 0.0, 0.0]
-        self.scale = 0.0
+        self.ba = list(accel_bias)
+        self.scale = scale
         self.kvh = KvhHeading()
         self.kvh.bias_rad_s = kvh_bias_rad_s
-        self.kvh.start(kvh_heading_rad, t)
+        self.kvh.start(kvh_heading_rad, t, float(ekf.P[A0 + 2, A0 + 2]))
         self.wheels = WheelWindow()
+        self.sources = {name: AidSource(name) for name in SOURCES}
         self.j = k
         self.tj = t
+        self.t0 = t
         # Previous velocity and time (wheel samples interpolate between them); the corrected
-        # gyro rates of the last step.
-        self._pvn = self._pve = self._pvd = 0.0
+        # gyro rates of the last two steps (the KVH is checked against them).
+        self._pvn, self._pve, self._pvd = nav.vn, nav.ve, nav.vd
         self._pt = t
         self.wb = (0.0, 0.0, 0.0)
+        self._wz_prev = 0.0
+        self._gz_raw = self._gz_raw_prev = 0.0
+        self._rates_seen = 0
+        self.gyro_monitor = YawGyroMonitor(self.fp)
+        self._monitor_reference(t)
         # Covariance propagation: specific-force sum and time since the last propagation.
         self._cov_n = 0
         self._cov_dt = 0.0
         self._cov_f = [0.0, 0.0, 0.0]
         self._gyro_sum = [0.0, 0.0, 0.0, 0.0]  # Σ corrected gyro (3), steps
-        self.last_aid_t = t
+        self._update_period = 1.0 / config.update_rate_hz
+        self._next_update = t + self._update_period
+        self.distance_m = 0.0  # driven since the start (the paper mode's position budget)
+        self.last_aid_t = t  # last velocity aiding fused (wheels or standing still)
+        self.last_wheel_t = -math.inf
+        self._last_speed = 0.0
+        self._speeds: deque[float] = deque(maxlen=9)  # the last wheel speeds (a median)
+        # What rejected sources said meanwhile (for a source reset): (t, innovation, speed).
+        self._rejected: dict[str, list[tuple[float, float, float]]] = {n: [] for n in SOURCES}
+        self._reference_due = False
         # Set when the state was corrected (the predictor must re-base) and when the
         # covariance changed (the published sigmas must be refreshed).
         self.corrected = True
         self.cov_changed = True
+        self.jumped = False  # a reset moved the state (the predictor forgets its history)
+        # The error dynamics from the start, so the published sigmas grow over the horizon
+        # before the first propagation (standing: the specific force is gravity's reaction).
+        c = nav.dcm()
+        wn, wd = earth_rate(math.sin(nav.lat), math.cos(nav.lat))
+        ekf.model(0.0, 0.0, -nav.g, c, (wn, 0.0, wd), nav.nav_rate(),
+                  2.0 * nav.g / (A_M + nav.h) if self.extended else 0.0)
 
     # ---- the strapdown on the delayed sample -----------------------------------------------
     def step(self, k: int, t: float, ax: float, ay: float, az: float, gx: float, gy: float,
              gz: float) -> None:
-        nav, ekf = self.nav, self.ekf
+        nav = self.nav
         self.counters.filter_steps += 1
         dt = t - self.tj
         bg, ba = self.bg, self.ba
@@ -83,8 +119,12 @@ class NavFilter:
         self._pt = self.tj
         nav.step(dt, wx * dt, wy * dt, wz * dt, (ax - ba[0]) * dt, (ay - ba[1]) * dt,
                  (az - ba[2]) * dt)
+        self._wz_prev = self.wb[2]
+        self._gz_raw_prev, self._gz_raw = self._gz_raw, gz
         self.wb = (wx, wy, wz)
+        self._rates_seen += 1
         self.j, self.tj = k, t
+        self.distance_m += math.sqrt(nav.vn * nav.vn + nav.ve * nav.ve) * dt
         cf = self._cov_f
         cf[0] += nav.fn * dt
         cf[1] += nav.fe * dt
@@ -96,11 +136,11 @@ class NavFilter:
         gs[1] += wy
         gs[2] += wz
         gs[3] += 1.0
-        if dt > self.config.max_gap_s:
+        if self._cov_n >= self.config.cov_every:
             self.propagate()
-            ekf.inflate(dt)
-        elif self._cov_n >= self.config.cov_every:
-            self.propagate()
+
+    def update_due(self, t: float) -> bool:
+        return t >= self._next_update
 
     def propagate(self) -> None:
         """P over the time since the last propagation, with its mean specific force."""
@@ -112,24 +152,66 @@ class NavFilter:
         wn, wd = earth_rate(math.sin(nav.lat), math.cos(nav.lat))
         gg = 2.0 * nav.g / (A_M + nav.h) if self.extended else 0.0
         self.ekf.propagate(T, cf[0] / T, cf[1] / T, cf[2] / T, nav.dcm(), (wn, 0.0, wd),
-                           nav.nav_rate(), gg)
+                           nav.nav_rate(), gg, None if self.extended else self._paper_budget())
         cf[0] = cf[1] = cf[2] = 0.0
         self._cov_dt = 0.0
         self._cov_n = 0
         self.cov_changed = True
 
+    def _paper_budget(self) -> FloatArray:
+        """The paper mode's process noise for what its 9 states do not model (per second).
+
+        Velocity and heading follow their aids (wheels, KVH) within one update, so their
+        correlated errors — the odometer's scale, the KVH's drift since its anchor — are not
+        averaged away. Position: nothing observes it, so the dead reckoning's errors from the
+        scale, the heading and the tilt (the accelerometer bias seen as a tilt) grow with the
+        distance driven d: a density of 2 σ² V d gives a variance σ² d², not σ² d. Tilt and
+        velocity: the residual gyro and accelerometer biases act over the datasheet drift
+        time."""
+        fp = self.fp
+        nav = self.nav
+        speed = math.sqrt(nav.vn * nav.vn + nav.ve * nav.ve)
+        period = self._update_period
+        heading_var = self._heading_var()
+        tilt_var = (fp.accel_bias / nav.g) ** 2
+        along = fp.wheel_scale_std ** 2
+        q = np.zeros(self.ekf.n)
+        # The residual accelerometer bias, a slowly varying error: a random walk over its
+        # datasheet correlation time.
+        bias_q = fp.accel_bias ** 2 * fp.accel_drift_tau_s
+        q[V0:V0 + 2] = _FOLLOW * (fp.wheel_scale_std * speed) ** 2 / period + bias_q
+        q[V0 + 2] = bias_q
+        q[P0:P0 + 2] = 2.0 * (along + heading_var) * speed * self.distance_m
+        q[P0 + 2] = 2.0 * tilt_var * speed * self.distance_m
+        q[A0:A0 + 2] = (0.1 * fp.gyro_bias) ** 2 * fp.gyro_drift_tau_s
+        q[A0 + 2] = (_FOLLOW * self.kvh.drift_var(self.tj, fp) / period
+                     if self.kvh.fresh(self.tj, self.config.yaw_stale_s)
+                     else 2.0 * fp.gyro_bias ** 2 * (self.tj - self.kvh.t))
+        return q
+
+    def _heading_var(self) -> float:
+        """Variance of the INS heading error (rad²)."""
+        P = self.ekf.P
+        return float(P[A0 + 2, A0 + 2])
+
     # ---- aiding samples ---------------------------------------------------------------------
     def yaw_sample(self, t: float, rate: float) -> None:
+        if self._rates_seen >= 2:
+            # The IMU's z rate over the KVH's interval: the two filter steps it spans.
+            wz = self.wb[2]
+            imu = 0.5 * (wz + self._wz_prev)
+            if not self.kvh.plausible(rate, imu, abs(wz - self._wz_prev), self.fp):
+                self.counters.yaw_implausible += 1
+                return
+            self.gyro_monitor.add(t, rate, 0.5 * (self._gz_raw + self._gz_raw_prev))
         self.kvh.add(t, rate, self.nav, self.wb[1])
-        if self.wheels.n == 0 and self.kvh.samples >= 2 * self.config.update_every:
-            self.update(t)  # no wheel samples (stopped or failed): heading alone
 
     def wheel_sample(self, t: float, left: float, right: float) -> None:
         nav = self.nav
         cfg = self.config
         c = nav.dcm()
         v_body = body_velocity(left, right, cfg.vehicle, self.extended, self.scale, self.wb)
-        speed = 0.5 * cfg.vehicle.wheel_radius_m * (left + right)
+        speed = axle_speed(left, right, cfg.vehicle.wheel_radius_m)
         # INS velocity interpolated to the wheel time: encoder rates are tick counts over the
         # last wheel interval, so they belong to its middle.
         span = self.tj - self._pt
@@ -139,75 +221,72 @@ class NavFilter:
         self.wheels.add(self._pvn + (nav.vn - self._pvn) * a, self._pve + (nav.ve - self._pve) * a,
                         self._pvd + (nav.vd - self._pvd) * a, c, v_body, speed,
                         math.sqrt(wx * wx + wy * wy + wz * wz))
-        if self.wheels.n >= cfg.update_every:
-            self.update(t)
+        self.last_wheel_t = t
+        self._last_speed = speed * (1.0 + self.scale)
+        self._speeds.append(self._last_speed)
 
     # ---- the update ---------------------------------------------------------------------------
     def update(self, t: float) -> None:
+        """Test and fuse every source with data in this window, then the recovery rules."""
+        self._next_update = t + self._update_period
         nav, ekf = self.nav, self.ekf
-        cfg, fp = self.config, self.config.filter
+        cfg, fp = self.config, self.fp
         self.propagate()
         win = self.wheels
-        n = win.n
-        cm = np.array(nav.dcm()).reshape(3, 3)
+        c = nav.dcm()
+        vn, ve, vd = nav.vn, nav.ve, nav.vd
         states = ekf.n
-        stationary = (self.extended and n > 0 and win.speed_max < cfg.zupt_speed_mps
+        stationary = (self.extended and win.n > 0 and win.speed_max < cfg.zupt_speed_mps
                       and win.rate_max < cfg.zupt_rate_rad_s)
-        rows: list[np.ndarray] = []
-        zs: list[float] = []
-        rs: list[float] = []
-        rblock: FloatArray | None = None
-        if n:
-            if stationary:
-                zv, hv, rblock = aid_zupt.velocity(win.ins_n, win.ins_e, win.ins_d, n, fp,
-                                                   states)
-                self.counters.zupts += 1
-            else:
-                zv, hv, rblock = win.measurement(cm, fp, states)
-            rows.append(hv)
-            zs.extend(zv)
-        # The KVH heading at the INS state's time tj, not at the aiding sample's time t: a wheel
-        # frame between two IMU samples is fused at the next one, up to an IMU interval later
-        # (in a turn that difference alone was enough to gate the update).
-        use_yaw = self.kvh.fresh(self.tj, cfg.yaw_stale_s)
-        if use_yaw:
-            zy, hy, ry = self.kvh.measurement(nav, self.tj, fp, states)
-            rows.append(hy)
-            zs.append(zy)
-            rs.append(ry)
+        tests: list[tuple[str, FloatArray, FloatArray, FloatArray, int]] = []
         if stationary:
-            zr, zz, zrs = aid_zupt.rates(cm, math.sin(nav.lat), math.cos(nav.lat),
-                                         self._gyro_sum, self.kvh.rate_sum, self.kvh.samples,
-                                         fp, states)
-            rows.extend(zr)
-            zs.extend(zz)
-            rs.extend(zrs)
+            cm = np.array(c).reshape(3, 3)
+            z, h, r = aid_zupt.measurement(vn, ve, vd, cm, math.sin(nav.lat), math.cos(nav.lat),
+                                           self._gyro_sum, self.kvh.rate_sum,
+                                           self.kvh.samples, fp, states)
+            tests.append(("zupt", z, h, r, 0))
+            self.counters.zupts += 1
+        else:
+            if win.n:
+                extra = 0.0 if self.extended else (fp.wheel_scale_std * self._last_speed) ** 2
+                z, h, r = win.measurement(c, vn, ve, vd, fp, states, extra)
+                tests.append(("wheels", z, h, r, 0))
+            z, h, r = nhc_measurement(c, vn, ve, vd, self.wb, cfg.vehicle, fp, states,
+                                      sideways=win.n == 0)
+            tests.append(("nhc", z, h, r, 0))
+        if self.kvh.fresh(self.tj, cfg.yaw_stale_s):
+            z, h, r = self.kvh.measurement(nav, self.tj, fp, states)
+            tests.append(("heading", z, h, r, 0))
+        accepted = False
+        for name, z, h, r, _ in tests:
+            gate = CHI2_GATE[len(z)] if fp.gate else 0.0
+            fused = ekf.fuse(z, h, r, gate)
+            src = self.sources[name]
+            src.record(t, fused, self._update_period)
+            self.counters.updates += 1
+            if fused.accepted:
+                accepted = True
+                self._rejected[name].clear()
+                if name in ("wheels", "zupt"):
+                    self.last_aid_t = t
+                if name == "zupt":  # standing, both yaw gyros' biases are observed
+                    self._reference_due = True
+            else:
+                self.counters.updates_gated += 1
+                speed = win.speed_sum / win.n if win.n else 0.0
+                self._rejected[name].append((t, float(fused.innovation[0]), speed))
         self._reset_window()
-        if not rows:
-            return
-        H = np.vstack(rows)
-        m = H.shape[0]
-        R = np.zeros((m, m))
-        first = 3 if n else 0
-        if rblock is not None:
-            R[:3, :3] = rblock
-        for i, rv in enumerate(rs):
-            R[first + i, first + i] = rv
-        z = np.array(zs)
-        dx, _ = ekf.update(z, H, R, fp.gate_chi2)
-        self.counters.updates += 1
-        velocity_fused = dx is not None and n > 0
-        if dx is None:
-            self.counters.updates_gated += 1
-            if not (n and use_yaw):
-                return
-            # A slipping wheel must not take the heading update down with it.
-            dx, _ = ekf.update(z[3:4], H[3:4], R[3:4, 3:4], fp.gate_chi2)
-            if dx is None:
-                return
-        if velocity_fused:  # heading alone leaves the velocity unaided: still degraded
-            self.last_aid_t = t
-        self.feedback(dx)
+        if accepted:
+            self.feedback(ekf.take())
+        else:
+            ekf.take()
+        if self._reference_due:
+            self._monitor_reference(t)
+        step = self.gyro_monitor.check(t)
+        if step is not None:
+            self._gyros_disagree(t, step)
+        if tests:
+            self._recover(t, [name for name, *_ in tests])
 
     def feedback(self, dx: FloatArray) -> None:
         """Remove the estimated errors from the nominal state (the error state is then zero)."""
@@ -221,6 +300,10 @@ class NavFilter:
             self.kvh.bias_rad_s -= d[BK]
             self.kvh.yaw_rad -= d[EK]
             self.scale -= d[SC]
+            bound = self.fp.scale_bound
+            if abs(self.scale) > bound:  # a tyre is not that far off: hold it at the bound
+                self.scale = math.copysign(bound, self.scale)
+                self.counters.scale_bounded += 1
         self.corrected = self.cov_changed = True
 
     def _reset_window(self) -> None:
@@ -228,3 +311,280 @@ class NavFilter:
         gs = self._gyro_sum
         gs[0] = gs[1] = gs[2] = gs[3] = 0.0
         self.kvh.reset_window()
+
+    # ---- recovery -----------------------------------------------------------------------------
+    def _monitor_reference(self, t: float) -> None:
+        P, fp = self.ekf.P, self.fp
+        if self.extended:
+            var = float(P[BG0 + 2, BG0 + 2] + P[BK, BK] - 2.0 * P[BG0 + 2, BK])
+        else:  # the alignment's residual and the datasheet
+            var = (0.1 * fp.gyro_bias) ** 2 + fp.kvh_bias ** 2
+        self.gyro_monitor.reference(t, self.bg[2], self.kvh.bias_rad_s, var)
+        self._reference_due = False
+
+    def _gyros_disagree(self, t: float, step: float) -> None:
+        """The KVH and the IMU's z gyro drifted apart by ``step`` (rad/s) within the monitor's
+        window: one of them changed its bias. Which one, nothing here can tell: the heading
+        and both biases are made that much less certain, and the paper mode's KVH heading
+        drifts by as much from now on."""
+        ekf, fp = self.ekf, self.fp
+        w = self.gyro_monitor.window_s
+        grown = (step * w) ** 2
+        ekf.inflate(A0 + 2, grown)
+        if self.extended:
+            ekf.inflate(BG0 + 2, step * step)
+            ekf.inflate(BK, step * step)
+            ekf.inflate(EK, grown)
+        else:
+            self.kvh.extra_drift = max(self.kvh.extra_drift, abs(step))
+            self.kvh.start(self.kvh.yaw_rad, self.tj, self.kvh.drift_var(self.tj, fp) + grown)
+        self.sources["heading"].cleared()
+        self.counters.resets += 1
+        self.cov_changed = True
+        self._monitor_reference(t)
+        if not self.extended:  # no bias states to take the step: the monitor carries it
+            self.gyro_monitor.shift_reference(step, step * step)
+        log.warning("the yaw gyros disagree by %.1f deg/h: heading and gyro biases made less "
+                    "certain", math.degrees(step) * 3600.0)
+
+    def _recover(self, t: float, tested: list[str]) -> None:
+        policy = self.config.resets
+        srcs = self.sources
+        if all(srcs[n].rejected_for(t) >= policy.full_reset_s for n in tested):
+            self.full_reset(t, "every aiding source rejected")
+            return
+        for name in tested:
+            s = srcs[name]
+            if s.rejected_for(t) < policy.source_reset_s:
+                continue
+            if any(srcs[o].last_accept_t >= s.rejected_since for o in tested if o != name):
+                self._source_reset(t, name)
+
+    def _source_reset(self, t: float, name: str) -> None:
+        """The source at fault is re-anchored to the filter (see :mod:`fusion.integrity`)."""
+        ekf, fp = self.ekf, self.fp
+        seen = self._rejected[name]
+        if name == "heading" and seen:
+            # The innovations' drift is the KVH's bias change: INS yaw - KVH yaw grows when the
+            # KVH turns slower than the truck.
+            drift = _slope(seen)
+            self.kvh.bias_rad_s -= drift
+            self.kvh.start(self.nav.euler()[2], self.tj, self._heading_var())
+            if self.extended:
+                ekf.decouple(BK, drift * drift + fp.kvh_bias ** 2)
+                var = self._heading_var()
+                ekf.decouple(EK, var)
+                ekf.P[EK, A0 + 2] = ekf.P[A0 + 2, EK] = -var
+        elif name == "wheels" and seen:
+            # The wheels are the only thing that measures the speed: after seconds of
+            # disagreement the INS is the likelier one to be wrong (a slip or a skid lasts less).
+            # Velocity from the wheels; the odometer scale uncertain by what they disagreed.
+            ratio = float(np.mean([z / max(v, 0.5) for _, z, v in seen]))
+            self._velocity_from_wheels(t)
+            if self.extended:
+                ekf.decouple(SC, min(ratio * ratio, fp.scale_bound ** 2)
+                             + fp.wheel_scale_std ** 2)
+        elif name == "nhc" and seen:
+            z = np.array([v for _, v, _ in seen[-1:]])
+            for i in range(3):
+                ekf.inflate(V0 + i, float(z[0] ** 2))
+        self.sources[name].cleared()
+        seen.clear()
+        self.counters.resets += 1
+        self.corrected = self.cov_changed = self.jumped = True
+        log.warning("%s rejected for %.1f s while the other aids agree: re-anchored to the filter",
+                    name, self.config.resets.source_reset_s)
+
+    def full_reset(self, t: float, why: str) -> None:
+        """The INS is at fault: velocity from the wheels, heading from the KVH, covariance
+        inflated by what the rejected sources said."""
+        self._velocity_from_wheels(t)
+        ekf = self.ekf
+        if self.kvh.fresh(self.tj, self.config.yaw_stale_s):
+            seen = self._rejected["heading"]
+            miss = seen[-1][1] if seen else 0.0
+            self._turn(-math.remainder(self.nav.euler()[2] - self.kvh.heading_at(self.tj),
+                                       2.0 * math.pi))
+            var = self._heading_var() + miss * miss
+            ekf.decouple(A0 + 2, var)
+            if self.extended:
+                ekf.decouple(EK, var)
+                ekf.P[EK, A0 + 2] = ekf.P[A0 + 2, EK] = -var
+        # The position drifted with the velocity that was wrong while the sources were
+        # rejected: as far as the worst rejected velocity innovation carried it.
+        worst = max((abs(v) for n in ("wheels", "nhc", "zupt") for _, v, _ in
+                     self._rejected[n]), default=0.0)
+        lasted = max((self.sources[n].rejected_for(t) for n in SOURCES), default=0.0)
+        for i in range(3):
+            ekf.inflate(P0 + i, (worst * lasted) ** 2)
+        for s in self.sources.values():
+            if s.rejected_since != math.inf:
+                s.cleared()
+        for seen in self._rejected.values():
+            seen.clear()
+        self.counters.resets += 1
+        self.counters.full_resets += 1
+        self.corrected = self.cov_changed = self.jumped = True
+        log.warning("filter reset: %s; velocity from the wheels, heading from the KVH", why)
+
+    def _level_after(self, imu_after: list[float], wheels_after: list[tuple[float, float]]
+                     ) -> tuple[float, float, float] | None:
+        """Roll, pitch from the mean specific force less the wheels' acceleration over the
+        samples after an outage (the in-motion levelling of :mod:`fusion.start`), and the tilt
+        variance they leave; None when there are too few samples to do it."""
+        if len(imu_after) < 7 or len(wheels_after) < 3:
+            return None
+        nav, fp = self.nav, self.fp
+        r = self.config.vehicle.wheel_radius_m * (1.0 + self.scale)
+        speed, accel, accel_std = fit_speed([t for t, _ in wheels_after],
+                                            [w * r for _, w in wheels_after])
+        _, fx, fy, fz, _gx, gy, gz = imu_after
+        ba, bg = self.ba, self.bg
+        roll, pitch = level(fx - ba[0], fy - ba[1], fz - ba[2], gy - bg[1], gz - bg[2], speed,
+                            accel)
+        n = max(1.0, self.config.moving_window_s * fp.imu_rate_hz)
+        return roll, pitch, (fp.accel_bias ** 2 + accel_std ** 2
+                             + fp.accel_vibration ** 2 * fp.imu_rate_hz / n) / nav.g ** 2
+
+    def _velocity_from_wheels(self, t: float) -> None:
+        """The INS velocity from the last wheel speed (when the wheels are fresh), known to
+        the wheels' noise and scale."""
+        if t - self.last_wheel_t > self.config.yaw_stale_s:
+            return
+        nav, fp = self.nav, self.fp
+        fx, fy, fz = lever_m(self.config.vehicle)
+        wx, wy, wz = self.wb
+        # The median of the last samples: one odd sample must not become the velocity.
+        speed = float(np.median(self._speeds)) if self._speeds else self._last_speed
+        body = imu_velocity(speed, wx, wy, wz, fx, fy, fz)
+        c = nav.dcm()
+        nav.vn = c[0] * body[0] + c[1] * body[1] + c[2] * body[2]
+        nav.ve = c[3] * body[0] + c[4] * body[1] + c[5] * body[2]
+        nav.vd = c[6] * body[0] + c[7] * body[1] + c[8] * body[2]
+        cm = np.array(c).reshape(3, 3)
+        rb = np.diag([fp.wheel_speed_std ** 2 + (fp.wheel_scale_std * speed) ** 2,
+                      fp.nhc_lateral_std ** 2, fp.nhc_vertical_std ** 2])
+        P = self.ekf.P
+        P[V0:V0 + 3, :] = 0.0
+        P[:, V0:V0 + 3] = 0.0
+        P[V0:V0 + 3, V0:V0 + 3] = cm @ rb @ cm.T
+
+    def _turn(self, d: float) -> None:
+        """Turn the attitude by ``d`` about the vertical (a heading change), velocity with it."""
+        nav = self.nav
+        qz = euler_quat(0.0, 0.0, d)
+        nav.qw, nav.qx, nav.qy, nav.qz = quat_mul(*qz, nav.qw, nav.qx, nav.qy, nav.qz)
+        cd, sd = math.cos(d), math.sin(d)
+        nav.vn, nav.ve = cd * nav.vn - sd * nav.ve, sd * nav.vn + cd * nav.ve
+
+    # ---- an IMU outage ----------------------------------------------------------------------
+    def bridge(self, t_end: float, events: list[tuple[int, float, float, float]],
+               imu_after: list[float], wheels_after: list[tuple[float, float]]) -> None:
+        """Carry the state over an IMU outage from ``tj`` to ``t_end`` by dead reckoning with
+        the aiding samples of the outage (``events``: the horizon's, in time order), level the
+        attitude again from what follows it (``imu_after``: the mean raw IMU sample, t first,
+        and ``wheels_after``: the wheel samples, as the horizon's lookahead gives them), and
+        grow the covariance by what that cannot know. Counted as a reset."""
+        nav, ekf, fp = self.nav, self.ekf, self.fp
+        gap = t_end - self.tj
+        self.propagate()
+        roll0, pitch, yaw = nav.euler()
+        # Roll and pitch again, in motion, from what follows the outage (the road's grade and
+        # bank changed under the truck meanwhile); the dead reckoning then takes the pitch
+        # from the one before to the one after.
+        levelled = self._level_after(imu_after, wheels_after)
+        dr = DeadReckoning(self.tj, yaw, pitch,
+                           None if levelled is None else (t_end, levelled[1]))
+        r = self.config.vehicle.wheel_radius_m
+        kvh_seen = False
+        speed = None
+        for kind, t, a, b in events:
+            if kind == YAW_GYRO:
+                self.kvh.add(t, a, nav, 0.0)
+                dr.yaw_rate(t, self.kvh.rate)
+                kvh_seen = True
+            else:
+                speed = axle_speed(a, b, r) * (1.0 + self.scale)
+                dr.speed(t, speed)
+                self.last_wheel_t = t
+                self._last_speed = speed
+        if speed is None:  # no wheels either: on at the last velocity
+            dr.speed_mps = math.sqrt(nav.vn * nav.vn + nav.ve * nav.ve + nav.vd * nav.vd)
+        if not kvh_seen:  # no KVH: on at the last yaw rate
+            dr.yaw_rate_rad_s = self.wb[2]
+        dr.until(t_end)
+        north, east, down = dr.north_m, dr.east_m, dr.down_m
+        nav.moved_to(nav.lat + north / (nav.rm + nav.h),
+                     nav.lon + east / ((nav.rn + nav.h) * math.cos(nav.lat)), nav.h - down)
+        self._turn(dr.turned_rad)
+        if levelled is not None:
+            yaw_now = nav.euler()[2]
+            nav.qw, nav.qx, nav.qy, nav.qz = euler_quat(levelled[0], levelled[1], yaw_now)
+        # What the dead reckoning cannot know grows the covariance.
+        heading_var = self._heading_var() + (fp.kvh_arw ** 2 * gap + (fp.kvh_bias * gap) ** 2
+                                             if kvh_seen else (fp.max_accel * gap) ** 2)
+        # Roll and pitch are not carried over the outage: the road's grade and bank change
+        # under the truck meanwhile, at its last roll and pitch rates at least, and by what
+        # an in-motion levelling could tell (the accelerometer bias and the vibration).
+        # Without a levelling, what the last roll and pitch rates and an in-motion levelling
+        # would allow; with one, its own accuracy, and the pitch's path in between uncertain
+        # by half its change.
+        wx, wy, _ = self.wb
+        tilt_var = (levelled[2] if levelled is not None else
+                    (math.hypot(wx, wy) * gap) ** 2
+                    + (fp.accel_bias ** 2 + fp.accel_vibration ** 2 * fp.imu_rate_hz)
+                    / nav.g ** 2)
+        path_var = tilt_var + (0.0 if levelled is None else
+                               (0.5 * (levelled[1] - pitch)) ** 2
+                               + (0.5 * (levelled[0] - roll0)) ** 2)
+        pos = dr.variance(fp.wheel_scale_std, math.sqrt(heading_var), math.sqrt(path_var))
+        blind = (0.5 * fp.max_accel * gap * gap) ** 2 if speed is None else 0.0
+        # The outage breaks what tied position, velocity and attitude to each other and to
+        # the biases: each is known afresh, the biases' own block kept.
+        P = ekf.P
+        nav_block = P[:A0 + 3, :A0 + 3].copy()
+        P[:A0 + 3, :] = 0.0
+        P[:, :A0 + 3] = 0.0
+        P[P0:P0 + 3, P0:P0 + 3] = nav_block[P0:P0 + 3, P0:P0 + 3] + np.diag(
+            [pos[0] + blind, pos[1] + blind, pos[2] + blind])
+        P[V0:V0 + 3, V0:V0 + 3] = np.diag(np.diag(nav_block)[V0:V0 + 3])
+        old_tilt = 0.0 if levelled is not None else 1.0
+        P[A0, A0] = old_tilt * nav_block[A0, A0] + tilt_var
+        P[A0 + 1, A0 + 1] = old_tilt * nav_block[A0 + 1, A0 + 1] + tilt_var
+        P[A0 + 2, A0 + 2] = heading_var
+        if self.extended:
+            P[EK, A0 + 2] = P[A0 + 2, EK] = -min(heading_var, float(P[EK, EK]))
+            P.flat[:: ekf.n + 1] += ekf.Q * gap
+        if speed is not None:
+            self._velocity_from_wheels(t_end)
+            self.distance_m += dr.distance_m
+        else:
+            for i in range(3):
+                ekf.inflate(V0 + i, (fp.max_accel * gap) ** 2)
+            self.distance_m += dr.distance_m
+        self.tj = self._pt = t_end
+        self._pvn, self._pve, self._pvd = nav.vn, nav.ve, nav.vd
+        self._next_update = t_end + self._update_period
+        self._reset_window()
+        for s in self.sources.values():
+            s.rejected_since = math.inf
+        for seen in self._rejected.values():
+            seen.clear()
+        self._monitor_reference(t_end)  # its window cannot span the outage
+        self.counters.resets += 1
+        self.counters.gaps_bridged += 1
+        self.corrected = self.cov_changed = self.jumped = True
+        log.warning("IMU outage of %.2f s bridged by dead reckoning (%s)", gap,
+                    ", ".join(n for n, seen in (("wheels", speed is not None), ("KVH", kvh_seen))
+                              if seen) or "no aids: extrapolated")
+
+
+def _slope(seen: list[tuple[float, float, float]]) -> float:
+    """Least-squares slope of innovation against time (one point: zero)."""
+    if len(seen) < 2:
+        return 0.0
+    t = np.array([s[0] for s in seen])
+    z = np.array([s[1] for s in seen])
+    t = t - t.mean()
+    den = float(t @ t)
+    return float(t @ (z - z.mean())) / den if den > 0.0 else 0.0

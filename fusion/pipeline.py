@@ -2,23 +2,22 @@
 
 For every raw IMU sample ``k``:
 
-1. checks (finite, time increases); before navigation, the start of navigation
-   (:mod:`fusion.start`) gathers the stationary alignment;
+1. checks: finite, within the device's range, time increasing (rejected samples are counted
+   and go nowhere); before navigation, the start of navigation (:mod:`fusion.start`) watches
+   the data for a way in;
 2. the output predictor (:mod:`fusion.predictor`) integrates the raw sample;
 3. the delayed horizon (:mod:`fusion.horizon`) passes the accelerometers through the denoiser
    (streaming MCRA, or a pass-through) and hands the filter (:mod:`fusion.navfilter`) every
-   sample that has become final, with the aiding samples up to its time in time order;
+   sample that has become final, with the aiding samples up to its time in time order (an
+   outage between two samples is bridged first);
 4. the predictor is re-based on the filter after every correction, and the pose for ``k`` is
    published.
 
-Aiding samples are only queued on arrival and consumed by filter steps, and filter steps depend
-only on the IMU stream, so the result does not depend on how the threads interleave as long as
-each sample arrives within the reorder window: the batch replay (:mod:`fusion.replay`) and the
-streaming ``push_*`` calls give bit-identical output.
-
-Bad input is counted in :class:`fusion.counters.Counters`: non-finite or backwards samples are
-dropped, gaps are coasted through (the covariance grows), late aiding samples (older than the
-filter) are dropped, invalid ones ignored, innovations beyond the χ² gate rejected.
+Aiding samples are checked (finite, valid, in range, in order) and queued on arrival and
+consumed by filter steps, and filter steps depend only on the IMU stream, so the result does not
+depend on how the threads interleave as long as each sample arrives within the reorder window:
+the batch replay (:mod:`fusion.replay`) and the streaming ``push_*`` calls give bit-identical
+output. A filter whose state stops being finite is dropped and navigation starts again.
 
 Compiled with mypyc at install (``setup.py``): its classes cannot be subclassed or given new
 attributes from interpreted code, and replacing one of its functions at run time (a test's
@@ -38,10 +37,11 @@ from fusion.horizon import YAW_GYRO, DelayedHorizon, Denoiser, PassThrough
 from fusion.mcra import Mcra
 from fusion.measurements import Estimate, ImuSample, NavState, WheelSample, YawGyroSample
 from fusion.navfilter import NavFilter
+from fusion.navstate import Prior, SavedState
 from fusion.pipeline_config import PipelineConfig
 from fusion.pose import Pose
 from fusion.predictor import OutputPredictor
-from fusion.start import AlignmentResult, Initialiser
+from fusion.start import AlignmentResult, Initialiser, StartInfo
 from fusion.strapdown import Strapdown
 
 log = logging.getLogger(__name__)
@@ -59,9 +59,11 @@ def make_denoiser(config: PipelineConfig) -> Denoiser:
 
 class Pipeline:
     """Streaming fusion: feed samples with ``push_*`` (or the scalar :meth:`imu`,
-    :meth:`wheels`, :meth:`yaw_gyro`); ``push_imu`` returns the current pose."""
+    :meth:`wheels`, :meth:`yaw_gyro`); ``push_imu`` returns the current pose. ``prior``: a
+    saved state to start from (the daemon's, after a restart)."""
 
-    def __init__(self, config: PipelineConfig, denoiser: Denoiser | None = None) -> None:
+    def __init__(self, config: PipelineConfig, denoiser: Denoiser | None = None,
+                 prior: Prior | None = None) -> None:
         self.config = config
         self.counters = Counters()
         self.state = NavState.INITIALIZING
@@ -71,15 +73,29 @@ class Pipeline:
         self._horizon_s = self.horizon.delay / config.imu_rate_hz + config.reorder_window_s
         self.frame = LocalFrame(config.origin_latitude_deg * _DEG,
                                 config.origin_longitude_deg * _DEG, config.origin_height_m)
-        self.initialiser = Initialiser(config)
-        self.predictor = OutputPredictor(
-            self.frame, self.horizon.delay, config.reorder_window_s, config.imu_rate_hz,
-            self._horizon_s, config.predictor_var_gain, config.std_every_s,
-            config.filter.accel_bias)
+        self.initialiser = Initialiser(config, prior)
+        self.predictor = self._new_predictor()
         self.filter: NavFilter | None = None
+        self.start_info = StartInfo()
+        self.degraded_reason = ""
         self._last_t = -math.inf
         self._k = -1  # raw index of the last accepted IMU sample
         self._since_rebase = 0
+        self._nominal_dt = 1.0 / config.imu_rate_hz
+        # The newest encoder counters (saved with the state, to carry it over a restart).
+        self._ticks = (-1, -1, 0)
+        # The last plausible wheel sample (t, left, right), and one tick as a sample's speed.
+        self._last_wheel = (-math.inf, 0.0, 0.0)
+        self._wheel_jumps = 0
+        geo = config.vehicle
+        self._tick_speed = (2.0 * math.pi * geo.wheel_radius_m / geo.ticks_per_rev
+                            * config.filter.wheel_rate_hz)
+
+    def _new_predictor(self) -> OutputPredictor:
+        c = self.config
+        return OutputPredictor(self.frame, self.horizon.delay, c.reorder_window_s, c.imu_rate_hz,
+                               self._horizon_s, c.predictor_var_gain, c.std_every_s,
+                               c.filter.accel_bias, c.max_gap_s, c.filter.max_accel)
 
     # ------------------------------------------------------------------ public streaming API
     @property
@@ -113,7 +129,8 @@ class Pipeline:
         self.yaw_gyro(s.t, s.rate_rad_s, s.valid)
 
     def push_wheels(self, s: WheelSample) -> None:
-        self.wheels(s.t, s.left_rad_s, s.right_rad_s, s.valid)
+        self.wheels(s.t, s.left_rad_s, s.right_rad_s, s.valid, s.left_ticks, s.right_ticks,
+                    s.tick_modulus)
 
     @property
     def last_estimate(self) -> Estimate | None:
@@ -122,16 +139,31 @@ class Pipeline:
         return p.pose.estimate(self.state) if p.published else None
 
     def status(self) -> dict[str, object]:
-        """Filter health for the 1 Hz status message: state, counters, biases, lag."""
+        """Filter health for the 1 Hz status message: state, start, sources, counters."""
+        f = self.filter
         return {
             "state": str(self.state),
+            "degraded": self.degraded_reason if self.state == NavState.DEGRADED else "",
             "mode": self.config.filter.mode,
             "mcra": self.config.mcra,
             "delay_s": self._horizon_s,
-            "filter_lag_s": (self._last_t - self.filter.tj) if self.filter is not None else None,
+            "filter_lag_s": (self._last_t - f.tj) if f is not None else None,
+            "start": self.start_info.as_dict() if f is not None else {
+                "way": "", "words": self._waiting_words(),
+                "notes": list(self.initialiser.notes)},
+            "sources": {n: s.as_dict() for n, s in f.sources.items()} if f is not None else {},
             "counters": self.counters.as_dict(),
             "biases": self.biases(),
         }
+
+    def _waiting_words(self) -> str:
+        init = self.initialiser
+        if init.aligning:
+            return (f"aligning at rest, {init.aligner.samples / self.config.imu_rate_hz:.1f} "
+                    f"of {self.config.alignment_duration_s:.0f} s")
+        if init.detector.at_rest() is False and not init.detector.wheels_seen:
+            return "moving, waiting for the wheels (an in-motion start needs their speed)"
+        return "waiting for data"
 
     def biases(self) -> dict[str, float]:
         f = self.filter
@@ -142,12 +174,34 @@ class Pipeline:
                 "accel_x": f.ba[0], "accel_y": f.ba[1], "accel_z": f.ba[2],
                 "kvh": f.kvh.bias_rad_s, "odometer_scale": f.scale}
 
+    def snapshot(self, utc: float) -> SavedState | None:
+        """The state to keep across a restart: the published pose now, the filter's biases and
+        its covariance carried to the same time, the newest encoder counters."""
+        f = self.filter
+        p = self.predictor
+        if f is None or not p.published or self.state == NavState.LOST:
+            return None
+        pose = p.pose
+        P = f.ekf.horizon(self._horizon_s)
+        stationary = f.sources["zupt"].last_accept_t >= f.tj - 1.0
+        return SavedState(
+            t=pose.t, utc=utc, mode=self.config.filter.mode, at_rest=stationary,
+            latitude_rad=pose.latitude_rad, longitude_rad=pose.longitude_rad,
+            height_m=pose.height_m, quaternion=(pose.qw, pose.qx, pose.qy, pose.qz),
+            velocity_ned_mps=(pose.vn, pose.ve, pose.vd),
+            gyro_bias_rad_s=(f.bg[0], f.bg[1], f.bg[2]),
+            accel_bias_mps2=(f.ba[0], f.ba[1], f.ba[2]), kvh_bias_rad_s=f.kvh.bias_rad_s,
+            odometer_scale=f.scale, yaw_rate_rad_s=pose.rate_z_rad_s,
+            covariance=(0.5 * (P + P.T)).tolist(), left_ticks=self._ticks[0],
+            right_ticks=self._ticks[1], tick_modulus=self._ticks[2])
+
     def set_pose(self, heading_rad: float) -> None:
         """Heading from a ``set_pose`` message: the initial heading before navigation starts; a
-        heading reset of the filter (and of the KVH reference) afterwards."""
+        heading reset of the filter (and of the KVH reference) afterwards, known to the
+        configured initial heading accuracy."""
         f = self.filter
         if f is None:
-            self.initialiser.heading_rad = heading_rad
+            self.initialiser.set_heading(heading_rad)
             return
         nav, ekf = f.nav, f.ekf
         d = math.remainder(heading_rad - nav.euler()[2], 2.0 * math.pi)
@@ -156,16 +210,14 @@ class Pipeline:
         cd, sd = math.cos(d), math.sin(d)
         nav.vn, nav.ve = cd * nav.vn - sd * nav.ve, sd * nav.vn + cd * nav.ve
         f.kvh.yaw_rad += d
-        # The new heading is known to the configured initial accuracy, uncorrelated.
         var = self.config.filter.init_heading_std ** 2
-        extended = self.config.filter.extended
-        for i in (A0 + 2, EK) if extended else (A0 + 2,):
-            ekf.P[i, :] = 0.0
-            ekf.P[:, i] = 0.0
-            ekf.P[i, i] = var
-        if extended:
+        ekf.decouple(A0 + 2, var)
+        if self.config.filter.extended:
+            ekf.decouple(EK, var)
             ekf.P[EK, A0 + 2] = ekf.P[A0 + 2, EK] = -var
-        f.corrected = f.cov_changed = True
+        else:
+            f.kvh.start(f.kvh.yaw_rad, f.tj, var)
+        f.corrected = f.cov_changed = f.jumped = True
         self._rebase()
 
     def set_position(self, latitude_rad: float | None = None, longitude_rad: float | None = None,
@@ -180,9 +232,9 @@ class Pipeline:
         f = self.filter
         if f is None:
             lat, lon, h = self.initialiser.position
-            self.initialiser.position = (lat if latitude_rad is None else latitude_rad,
-                                         lon if longitude_rad is None else longitude_rad,
-                                         h if height_m is None else height_m)
+            self.initialiser.set_position(lat if latitude_rad is None else latitude_rad,
+                                          lon if longitude_rad is None else longitude_rad,
+                                          h if height_m is None else height_m)
             return
         nav, ekf = f.nav, f.ekf
         pub = self.predictor
@@ -196,10 +248,8 @@ class Pipeline:
         var = self.config.filter.init_position_std ** 2
         for i, given in enumerate((latitude_rad, longitude_rad, height_m)):  # north, east, down
             if given is not None:
-                ekf.P[P0 + i, :] = 0.0
-                ekf.P[:, P0 + i] = 0.0
-                ekf.P[P0 + i, P0 + i] = var
-        f.corrected = f.cov_changed = True
+                ekf.decouple(P0 + i, var)
+        f.corrected = f.cov_changed = f.jumped = True
         self._rebase()
 
     # ------------------------------------------------------------------ samples
@@ -207,17 +257,40 @@ class Pipeline:
         """One KVH sample (rad/s about vehicle z)."""
         if not self.horizon.accept_yaw(t, rate, valid):
             return
+        if abs(rate) > self.config.filter.kvh_range:
+            self.counters.yaw_out_of_range += 1
+            return
         if self.filter is None:
             self.initialiser.yaw(t, rate)
-            if t <= self.initialiser.align_end:
-                return
+            return
         self.horizon.queue_yaw(t, rate)
 
-    def wheels(self, t: float, left: float, right: float, valid: bool) -> None:
-        """One rear-wheel sample (rad/s)."""
+    def wheels(self, t: float, left: float, right: float, valid: bool, left_ticks: int = -1,
+               right_ticks: int = -1, modulus: int = 0) -> None:
+        """One rear-wheel sample (rad/s; the raw counters where the source has them)."""
+        if modulus > 0:
+            self._ticks = (left_ticks, right_ticks, modulus)
         if not self.horizon.accept_wheels(t, left, right, valid):
             return
-        if self.filter is None and t <= self.initialiser.align_end:
+        fp = self.config.filter
+        r = self.config.vehicle.wheel_radius_m
+        if abs(left) * r > fp.max_speed or abs(right) * r > fp.max_speed:
+            self.counters.wheels_implausible += 1
+            return
+        # A wheel cannot change its speed faster than the truck can accelerate (plus the
+        # encoders' quantisation: two ticks per sample); a sample that does is an outlier.
+        # Three such in a row: the odd one was the sample they are compared with.
+        t0, l0, r0 = self._last_wheel
+        if t0 > -math.inf and self._wheel_jumps < 3:
+            allowed = (fp.max_accel * (t - t0) + 2.0 * self._tick_speed) / r
+            if abs(left - l0) > allowed or abs(right - r0) > allowed:
+                self.counters.wheels_implausible += 1
+                self._wheel_jumps += 1
+                return
+        self._wheel_jumps = 0
+        self._last_wheel = (t, left, right)
+        if self.filter is None:
+            self.initialiser.wheels(t, left, right, left_ticks, right_ticks, modulus)
             return
         self.horizon.queue_wheels(t, left, right)
 
@@ -232,6 +305,12 @@ class Pipeline:
         if not math.isfinite(t + ax + ay + az + gx + gy + gz):
             c.imu_nonfinite += 1
             return None
+        fp = self.config.filter
+        ar, gr = fp.accel_range, fp.gyro_range
+        if (abs(ax) > ar or abs(ay) > ar or abs(az) > ar or abs(gx) > gr or abs(gy) > gr
+                or abs(gz) > gr):
+            c.imu_out_of_range += 1
+            return None
         if t <= self._last_t:
             c.imu_backwards += 1
             return None
@@ -244,20 +323,31 @@ class Pipeline:
         f = self.filter
         if f is None:
             init = self.initialiser
-            if init.imu(t, ax, ay, az, gx, gy, gz):
+            init.imu(t, ax, ay, az, gx, gy, gz)
+            if init.aligning and self.state != NavState.LOST:
                 self.state = NavState.ALIGNING
             self.horizon.warm(ax, ay, az)
-            if not init.ready(t):
+            if not init.ready():
                 return None
             self._start(k, t)
             return self._publish(k, t)
         self.predictor.predict(k, t, dt, ax, ay, az, gx, gy, gz, f.bg, f.ba)
         h = self.horizon
-        h.add_imu(k, t, ax, ay, az, gx, gy, gz, f.j)
+        h.add_imu(k, t, ax, ay, az, gx, gy, gz, f.j, self.config.max_gap_s)
         free = self.config.free
         rebase_every = self.config.rebase_every
+        max_gap = self.config.max_gap_s
         while h.ready(k, t):
             rk, rt, fx, fy, fz, rgx, rgy, rgz = h.pop()
+            if rt - f.tj > max_gap:
+                # An outage: the aiding samples inside it carry the state across it, then the
+                # sample after it is stepped over its own interval only.
+                t_end = rt - self._nominal_dt
+                events = []
+                while h.has_aiding(t_end):
+                    events.append(h.pop_aiding(t_end))
+                imu_after, wheels_after = h.lookahead(self.config.moving_window_s)
+                f.bridge(t_end, [] if free else events, imu_after, wheels_after)
             f.step(rk, rt, fx, fy, fz, rgx, rgy, rgz)
             h.filter_t = rt
             if not free:
@@ -267,6 +357,8 @@ class Pipeline:
                         f.yaw_sample(at, a)
                     else:
                         f.wheel_sample(at, a, b)
+                if f.update_due(rt):
+                    f.update(rt)
             self._since_rebase += 1
             if f.corrected or self._since_rebase >= rebase_every:
                 self._rebase()
@@ -276,8 +368,10 @@ class Pipeline:
     def _start(self, k: int, t: float) -> None:
         s = self.initialiser.start(t)
         self.alignment = s.alignment
+        self.start_info = s.info
         self.filter = NavFilter(self.config, self.counters, s.nav, s.ekf, s.gyro_bias_rad_s,
-                                s.kvh_bias_rad_s, s.alignment.yaw_rad, k, t)
+                                s.accel_bias_mps2, s.kvh_bias_rad_s, s.scale, s.kvh_heading_rad,
+                                k, t)
         self.horizon.start(t)
         self.predictor.start(k, t)
         self._rebase()
@@ -292,14 +386,27 @@ class Pipeline:
         f = self.filter
         assert f is not None
         if not self.predictor.publish(k, t):
+            # The state is no longer a number: nothing of it can be kept. Start again.
             self.counters.nonfinite_estimates += 1
+            self.counters.restarts += 1
+            log.error("the navigation state is not finite at t=%.3f s: navigation starts again",
+                      t)
             self.state = NavState.LOST
+            self.filter = None
+            self.initialiser = Initialiser(self.config)
+            self.horizon.restart()
+            self.predictor = self._new_predictor()
             return None
         self.counters.published += 1
         state = self.state
         if not self.config.free and state in (NavState.NAVIGATING, NavState.DEGRADED):
-            # Degraded while no velocity aiding was fused for a while; navigating again once
-            # one is (the filter's time is the one that counts).
-            lapse = f.tj - f.last_aid_t > self.config.degraded_after_s
-            self.state = NavState.DEGRADED if lapse else NavState.NAVIGATING
+            # Degraded while no velocity aiding was fused for a while, or while the prediction
+            # spans an IMU outage; navigating again once both are over.
+            if self.predictor.blind:
+                self.degraded_reason = "imu outage"
+            elif f.tj - f.last_aid_t > self.config.degraded_after_s:
+                self.degraded_reason = "no velocity aiding fused"
+            else:
+                self.degraded_reason = ""
+            self.state = NavState.DEGRADED if self.degraded_reason else NavState.NAVIGATING
         return self.predictor.pose

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 from fusion.dataset import DatasetMeta, VehicleGeometry
 from fusion.ekf import FilterParams
+from fusion.integrity import ResetPolicy
 from fusion.mcra import McraParams
 
 
@@ -25,21 +26,23 @@ class PipelineConfig:
     origin_longitude_deg: float = 103.6831
     origin_height_m: float = -20.0
     initial_heading_deg: float = 0.0
-    # Stationary alignment span (s, sample time). None: ``alignment_duration_s`` from the
-    # first IMU sample.
-    alignment_start_s: float | None = None
-    alignment_end_s: float | None = None
-    alignment_duration_s: float = 30.0
+    # The stationary alignment (at rest, as the data show it) lasts this long; motion before it
+    # is complete starts navigation from what it has (at least ``min_alignment_s``), or, with
+    # less, from the motion itself.
+    alignment_duration_s: float = 60.0
+    min_alignment_s: float = 2.0
+    # An in-motion start averages this long (s) of specific force, rates and wheel speed.
+    moving_window_s: float = 1.0
     imu_rate_hz: float = 200.0
     mcra: bool = True
     mcra_params: McraParams = field(default_factory=McraParams)
     free: bool = False  # free-running INS after alignment (no aiding at all)
     reorder_window_s: float = 0.05
-    # Covariance propagated every ``cov_every`` IMU samples; aiding fused every
-    # ``update_every`` wheel samples (averaged), see DESIGN 4.4 and the module docstring.
+    # Covariance propagated every ``cov_every`` IMU samples; the aiding sources tested and
+    # fused ``update_rate_hz`` times a second (filter time).
     cov_every: int = 20
-    update_every: int = 10
-    # An IMU interval longer than this is a gap (counted, coasted through).
+    update_rate_hz: float = 10.0
+    # An IMU interval longer than this is an outage (bridged by dead reckoning, a reset).
     max_gap_s: float = 0.05
     # The predictor is re-based on the filter every this many filter steps, and after every
     # update (re-basing later only means pre-integrating a little longer).
@@ -50,26 +53,29 @@ class PipelineConfig:
     std_every_s: float = 0.1
     # A KVH sample older than this at update time does not aid the heading.
     yaw_stale_s: float = 0.2
-    # No aiding fused for this long while navigating: state DEGRADED.
+    # No velocity aiding fused for this long while navigating: state DEGRADED.
     degraded_after_s: float = 1.0
     # Stationary detection for ZUPT (extended mode): wheel speed and body rate below these.
     zupt_speed_mps: float = 0.01
     zupt_rate_rad_s: float = 0.02
     # Encoder speeds are averages over the last wheel interval: their time is this much earlier.
     wheel_time_offset_s: float = 0.005
+    resets: ResetPolicy = field(default_factory=ResetPolicy)
 
     @classmethod
     def from_meta(cls, meta: DatasetMeta, mode: str = "paper", mcra: bool = True,
                   free: bool = False) -> PipelineConfig:
+        span = meta.alignment_end_s - meta.alignment_start_s
         return cls(
-            filter=FilterParams.from_specs(meta.sensors, mode),
+            filter=FilterParams.from_meta(meta, mode),
             vehicle=meta.vehicle,
             origin_latitude_deg=meta.origin.latitude_deg,
             origin_longitude_deg=meta.origin.longitude_deg,
             origin_height_m=meta.origin.height_m,
             initial_heading_deg=meta.initial_heading_deg,
-            alignment_start_s=meta.alignment_start_s,
-            alignment_end_s=meta.alignment_end_s if meta.alignment_end_s > 0 else None,
+            # The span meta.toml states is how long to align at most; whether the truck stood
+            # still, and when, the data say.
+            alignment_duration_s=span if span > 0 else 60.0,
             imu_rate_hz=meta.sensors.imu_rate_hz,
             mcra=mcra,
             free=free,

@@ -154,7 +154,8 @@ class OutputPredictor:
 
     def __init__(self, frame: LocalFrame, delay_samples: int, reorder_window_s: float,
                  imu_rate_hz: float, horizon_s: float, predictor_var_gain: float,
-                 std_every_s: float, accel_bias_std: float) -> None:
+                 std_every_s: float, accel_bias_std: float, max_gap_s: float,
+                 max_accel_mps2: float) -> None:
         self.frame = frame
         self.horizon_s = horizon_s
         self.var_gain = predictor_var_gain
@@ -179,6 +180,17 @@ class OutputPredictor:
         self._wx = self._wy = self._wz = 0.0
         self._rate_std = 0.0
         self._imu_rate_hz = imu_rate_hz
+        # An IMU outage inside the prediction: the raw sample after it carries its rates over
+        # the whole outage, which the truck need not have kept. Until the filter (which bridges
+        # it with the wheels and the KVH) is past it, the pose is degraded and its sigmas grow
+        # by what the vehicle could have done meanwhile (max_accel).
+        self._max_gap_s = max_gap_s
+        self._max_accel = max_accel_mps2
+        self._gap_k = -1
+        self._gap_s = 0.0
+        self._gap_end_t = 0.0
+        self._base_j = -1
+        self.blind = False
 
     def start(self, k: int, t: float) -> None:
         """Navigation starts at raw sample ``k``: nothing is integrated yet."""
@@ -187,6 +199,8 @@ class OutputPredictor:
     def predict(self, k: int, t: float, dt: float, ax: float, ay: float, az: float,
                 gx: float, gy: float, gz: float, bg: list[float], ba: list[float]) -> None:
         """Integrate raw sample ``k`` into the pre-integrals."""
+        if dt > self._max_gap_s:
+            self._gap_k, self._gap_s, self._gap_end_t = k, dt, t
         base = self._base
         ring, size = self._ring, self.size
         p = ring[(k - 1) % size]  # the sample before: the predictor runs on every sample
@@ -219,7 +233,14 @@ class OutputPredictor:
         """Take the filter's state at ``j`` as the base."""
         nav = filt.nav
         j = filt.j
+        self._base_j = j
         filt.corrected = False
+        if filt.jumped:
+            # A reset or a set_pose moved the state: what was published before says nothing
+            # about the predictor's own error.
+            filt.jumped = False
+            for pub_entry in self._pub_ring:
+                pub_entry.k = -1
         if filt.cov_changed:
             self._std_dirty = True
             filt.cov_changed = False
@@ -314,14 +335,28 @@ class OutputPredictor:
             xv2, xp2 = xv * xv, xp * xp
             s0, s1 = math.sqrt(s0 * s0 + xp2), math.sqrt(s1 * s1 + xp2)
             s3, s4 = math.sqrt(s3 * s3 + xv2), math.sqrt(s4 * s4 + xv2)
+        self.blind = self._gap_k > self._base_j
+        if self.blind:
+            a, gap = self._max_accel, self._gap_s
+            since = max(t - self._gap_end_t, 0.0)
+            xv = a * gap
+            xp = a * gap * (0.5 * gap + since)
+            xv2, xp2 = xv * xv, xp * xp
+            s0, s1 = math.sqrt(s0 * s0 + xp2), math.sqrt(s1 * s1 + xp2)
+            s3, s4 = math.sqrt(s3 * s3 + xv2), math.sqrt(s4 * s4 + xv2)
+            s2, s5 = math.sqrt(s[2] * s[2] + xp2), math.sqrt(s[5] * s[5] + xv2)
+            speed = max(math.sqrt(ovn * ovn + ove * ove), 1.0)
+            s8 = math.sqrt(s[8] * s[8] + min(math.pi, a / speed * gap) ** 2)
+        else:
+            s2, s5, s8 = s[2], s[5], s[8]
         n, e, down = b.pn + dn, b.pe + de, b.pd + dd
         new = Pose()
         new.t, new.north_m, new.east_m, new.down_m = t, n, e, down
         new.vn, new.ve, new.vd = ovn, ove, ovd
         new.roll_rad, new.pitch_rad, new.yaw_rad = roll, pitch, yaw
-        new.std_north_m, new.std_east_m, new.std_down_m = s0, s1, s[2]
-        new.std_vn, new.std_ve, new.std_vd = s3, s4, s[5]
-        new.std_roll_rad, new.std_pitch_rad, new.std_yaw_rad = s[6], s[7], s[8]
+        new.std_north_m, new.std_east_m, new.std_down_m = s0, s1, s2
+        new.std_vn, new.std_ve, new.std_vd = s3, s4, s5
+        new.std_roll_rad, new.std_pitch_rad, new.std_yaw_rad = s[6], s[7], s8
         new.qw, new.qx, new.qy, new.qz = qw, qx, qy, qz
         new.latitude_rad = b.lat + dn / b.rmh
         new.longitude_rad = b.lon + de / b.rnh_cos

@@ -8,7 +8,15 @@ import numpy as np
 import pytest
 
 from fusion.dataset import SensorSpecs
-from fusion.ekf import A0, EXTENDED_STATES, PAPER_STATES, V0, ErrorStateEkf, FilterParams
+from fusion.ekf import (
+    A0,
+    CHI2_GATE,
+    EXTENDED_STATES,
+    PAPER_STATES,
+    V0,
+    ErrorStateEkf,
+    FilterParams,
+)
 
 C_LEVEL = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 W_IE = (7.29e-5, 0.0, -1.7e-6)
@@ -30,8 +38,9 @@ def test_covariance_symmetric_pd_grows_on_predict_shrinks_on_update(mode: str) -
     assert np.all(np.diag(before)[:9] > np.diag(np.eye(ekf.n) * 0)[:9])
     H = np.zeros((3, ekf.n))
     H[0, V0] = H[1, V0 + 1] = H[2, V0 + 2] = 1.0
-    dx, nis = ekf.update(np.array([0.01, -0.02, 0.0]), H, np.eye(3) * 0.02**2, 0.0)
-    assert dx is not None and math.isfinite(nis)
+    fused = ekf.fuse(np.array([0.01, -0.02, 0.0]), H, np.eye(3) * 0.02**2, 0.0)
+    assert fused.accepted and math.isfinite(fused.nis)
+    assert np.any(ekf.take() != 0.0) and not np.any(ekf.x)
     assert np.array_equal(ekf.P, ekf.P.T) and _pd(ekf.P)
     # Every variance shrinks or stays; the observed velocity ones strictly.
     assert np.all(np.diag(ekf.P) <= np.diag(before) + 1e-18)
@@ -62,12 +71,13 @@ def test_gate_rejects_an_outlier_and_keeps_the_covariance() -> None:
     before = ekf.P.copy()
     H = np.zeros((3, ekf.n))
     H[0, V0] = H[1, V0 + 1] = H[2, V0 + 2] = 1.0
-    # A wheel slipping at 3 m/s against an INS known to 1 cm/s: rejected.
-    dx, nis = ekf.update(np.array([3.0, 0.0, 0.0]), H, np.eye(3) * 0.02**2, fp.gate_chi2)
-    assert dx is None and nis > fp.gate_chi2
-    assert np.array_equal(ekf.P, before)
-    dx, nis = ekf.update(np.array([0.01, 0.0, 0.0]), H, np.eye(3) * 0.02**2, fp.gate_chi2)
-    assert dx is not None and nis < fp.gate_chi2
+    # A wheel slipping at 3 m/s against an INS known to 1 cm/s: rejected, and reported.
+    gate = CHI2_GATE[3]
+    fused = ekf.fuse(np.array([3.0, 0.0, 0.0]), H, np.eye(3) * 0.02**2, gate)
+    assert not fused.accepted and fused.nis > gate and fused.innovation[0] == 3.0
+    assert np.array_equal(ekf.P, before) and not np.any(ekf.x)
+    fused = ekf.fuse(np.array([0.01, 0.0, 0.0]), H, np.eye(3) * 0.02**2, gate)
+    assert fused.accepted and fused.nis < gate
 
 
 def test_from_specs_converts_units_and_rejects_unknown_mode() -> None:

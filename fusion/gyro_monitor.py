@@ -1,0 +1,71 @@
+"""The two yaw gyros watched against each other (DESIGN.md 4.4a).
+
+The KVH and the IMU's z gyro measure the same rotation. A bias step in either (beyond its
+datasheet stability) shows in no single innovation: the filter's bias states absorb it, and the
+heading then follows whichever gyro is wrong while its sigma stays small. Over a sliding
+window both rates, less the bias estimates at a reference moment (the start, the last time the
+truck stood still, the last detection), must integrate to the same angle within the white
+noise over the window and the bias uncertainty at the reference, grown by the datasheet drift
+since. A difference beyond five sigma is a step of ``difference / window`` in one of them: the
+filter cannot tell which, so it makes its heading and both biases that much less certain.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+from fusion.ekf import FilterParams
+
+
+class YawGyroMonitor:
+    def __init__(self, fp: FilterParams, window_s: float = 10.0) -> None:
+        self.fp = fp
+        self.window_s = window_s
+        self._samples: deque[tuple[float, float]] = deque()  # (t, rate difference × dt)
+        self._sum = 0.0
+        self._last_t = math.nan
+        self._ref_bg = 0.0
+        self._ref_bk = 0.0
+        self._ref_var = 0.0
+        self._ref_t = 0.0
+
+    def reference(self, t: float, gyro_bias_z: float, kvh_bias: float, var: float) -> None:
+        """Bias estimates to measure against from ``t`` on (``var``: their combined variance)."""
+        self._ref_bg, self._ref_bk, self._ref_var, self._ref_t = (gyro_bias_z, kvh_bias, var, t)
+        self._samples.clear()
+        self._sum = 0.0
+        self._last_t = math.nan
+
+    def shift_reference(self, kvh_step: float, var: float) -> None:
+        """Take a detected step as part of the reference (so it is not detected again)."""
+        self._ref_bk += kvh_step
+        self._ref_var += var
+
+    def add(self, t: float, kvh_rate: float, imu_rate_z: float) -> None:
+        """One KVH sample and the IMU's raw z rate over the same interval."""
+        if not math.isnan(self._last_t):
+            d = ((kvh_rate - self._ref_bk) - (imu_rate_z - self._ref_bg)) * (t - self._last_t)
+            self._samples.append((t, d))
+            self._sum += d
+            while self._samples and self._samples[0][0] <= t - self.window_s:
+                self._sum -= self._samples.popleft()[1]
+        self._last_t = t
+
+    def check(self, t: float) -> float | None:
+        """The rate step (rad/s) the window shows, or None while they agree."""
+        if not self._samples or t - self._samples[0][0] < 0.9 * self.window_s:
+            return None
+        fp = self.fp
+        w = t - self._samples[0][0]
+        since = t - self._ref_t
+        # How far the true biases may have wandered since: the IMU's Gauss-Markov drift (at
+        # most twice its variance), the KVH's random walk.
+        drift = (2.0 * fp.gyro_drift ** 2 * min(since / fp.gyro_drift_tau_s, 1.0)
+                 + fp.kvh_bias ** 2 * since / fp.kvh_bias_time_s)
+        # The datasheets' white noise (vibration is zero-mean and the window averages it).
+        sigma = math.sqrt((fp.kvh_arw ** 2 + fp.gyro_arw ** 2) * w
+                          + (self._ref_var + drift) * w * w)
+        if abs(self._sum) <= 5.0 * sigma:
+            return None
+        return self._sum / w
