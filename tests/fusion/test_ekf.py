@@ -38,7 +38,7 @@ def test_covariance_symmetric_pd_grows_on_predict_shrinks_on_update(mode: str) -
     assert np.all(np.diag(before)[:9] > np.diag(np.eye(ekf.n) * 0)[:9])
     H = np.zeros((3, ekf.n))
     H[0, V0] = H[1, V0 + 1] = H[2, V0 + 2] = 1.0
-    fused = ekf.fuse(np.array([0.01, -0.02, 0.0]), H, np.eye(3) * 0.02**2, 0.0)
+    fused = ekf.fuse(np.array([0.01, -0.02, 0.0]), H, np.eye(3) * 0.005**2, 0.0)
     assert fused.accepted and math.isfinite(fused.nis)
     assert np.any(ekf.take() != 0.0) and not np.any(ekf.x)
     assert np.array_equal(ekf.P, ekf.P.T) and _pd(ekf.P)

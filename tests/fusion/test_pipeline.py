@@ -160,9 +160,12 @@ def test_gating_rejects_a_slipping_wheel() -> None:
               100.0)
     assert ds.truth is not None
     gated, pipe = replay(ds, PipelineConfig.from_meta(ds.meta, "extended", mcra=False))
-    assert pipe.counters.updates_gated >= 5
+    wheels = pipe.filter.sources["wheels"] if pipe.filter is not None else None
+    assert wheels is not None and wheels.rejected >= 5
+    # Only the slipping source was rejected; the others went on being fused.
+    assert pipe.filter is not None and pipe.filter.sources["heading"].rejected == 0
     cfg = PipelineConfig.from_meta(ds.meta, "extended", mcra=False)
-    cfg.filter = replace(cfg.filter, gate_chi2=0.0)
+    cfg.filter = cfg.filter.without_gates()
     ungated, pipe2 = replay(ds, cfg)
     assert pipe2.counters.updates_gated == 0
     e_gated = compute_metrics(gated, ds.truth)
@@ -274,7 +277,9 @@ def test_set_pose_resets_the_heading_after_alignment(short: Dataset) -> None:
     for r in _imu_rows(pipe, ds):
         t = r[0]
         est = pipe.push_imu(ImuSample(*r))
-        assert est is not None or t <= 60.0
+        # Navigation starts as the truck moves off (at 60 s; the rest detector sees it
+        # within a second).
+        assert est is not None or t <= 61.0
         if est is not None and abs(t - 70.0) < 1e-9:
             pipe.set_pose(est.yaw_rad + math.radians(5.0))
         if est is not None and t > 70.5:
