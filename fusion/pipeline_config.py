@@ -32,7 +32,7 @@ class PipelineConfig:
     alignment_duration_s: float = 60.0
     min_alignment_s: float = 2.0
     # An in-motion start averages this long (s) of specific force, rates and wheel speed.
-    moving_window_s: float = 1.0
+    moving_window_s: float = 0.5
     imu_rate_hz: float = 200.0
     mcra: bool = True
     mcra_params: McraParams = field(default_factory=McraParams)

@@ -16,13 +16,21 @@ stamped at the interval's end), the error models in :mod:`fusion.sim_sensors`, t
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from fusion.dataset import Dataset, DatasetMeta, FloatArray, Origin, SensorSpecs, VehicleGeometry
+from fusion.sim_earth import ned_to_ned
 from fusion.sim_ideal import ideal_outputs
-from fusion.sim_scenarios import figure_eight, ntu_loop, stationary, straight
+from fusion.sim_scenarios import (
+    figure_eight,
+    moving_start,
+    ntu_loop,
+    stationary,
+    stop_and_go,
+    straight,
+)
 from fusion.sim_sensors import (
     DrawnValues,
     SensorErrors,
@@ -34,9 +42,11 @@ from fusion.sim_sensors import (
 )
 from fusion.sim_trajectory import Trajectory
 
-__all__ = ["SCENARIOS", "DrawnValues", "SensorErrors", "SimRun", "SlipEpisode", "simulate"]
+__all__ = ["SCENARIOS", "DrawnValues", "SensorErrors", "SimRun", "SlipEpisode", "cut",
+           "simulate"]
 
-SCENARIOS = ("ntu-loop", "stationary", "straight", "figure-eight")
+SCENARIOS = ("ntu-loop", "stationary", "straight", "figure-eight", "moving-start",
+             "stop-and-go")
 
 IMU_RATE_HZ = 200.0
 DECIMATE = 2  # the KVH and the wheel node run at 100 Hz, every second IMU instant
@@ -63,6 +73,10 @@ def _scenario(name: str, duration_s: float | None) -> tuple[Trajectory, float]:
         return straight()
     if name == "figure-eight":
         return figure_eight()
+    if name == "moving-start":
+        return moving_start()
+    if name == "stop-and-go":
+        return stop_and_go()
     raise ValueError(f"unknown scenario {name!r}; choose one of {', '.join(SCENARIOS)}")
 
 
@@ -146,5 +160,35 @@ def simulate(scenario: str = "ntu-loop", seed: int = 0, errors: SensorErrors | N
     )
     dataset = Dataset(imu=imu, yaw_gyro=yaw_gyro, wheels=wheels, meta=meta, truth=ideal.truth)
     report(1.0)
-    return SimRun(dataset=dataset, clean_imu=clean_imu, wheel_ticks=ticks, drawn=drawn,
-                  imu_bias=np.column_stack([t, noisy.bias]), trajectory=traj)
+    run = SimRun(dataset=dataset, clean_imu=clean_imu, wheel_ticks=ticks, drawn=drawn,
+                 imu_bias=np.column_stack([t, noisy.bias]), trajectory=traj)
+    # moving-start: the simulator starts from rest, its data at the scenario's cut.
+    return cut(run, alignment_end) if scenario == "moving-start" else run
+
+
+def cut(run: SimRun, t_cut: float) -> SimRun:
+    """The run as if its recording began at ``t_cut``: every stream from there on, the origin
+    and the initial heading where the truck is then (as a surveyed start would give them),
+    the truth about that origin, no stationary span in the metadata."""
+    ds = run.dataset
+    assert ds.truth is not None
+    truth = ds.truth
+    i = int(np.searchsorted(truth[:, 0], t_cut))
+    o = ds.meta.origin
+    lat0, lon0 = np.radians(o.latitude_deg), np.radians(o.longitude_deg)
+    new_ned, (lat, lon, h) = ned_to_ned(truth[:, 1:4], lat0, lon0, o.height_m, i)
+    new_truth = truth.copy()
+    new_truth[:, 1:4] = new_ned
+    meta = replace(ds.meta, origin=Origin(float(np.degrees(lat)), float(np.degrees(lon)),
+                                          float(h)),
+                   initial_heading_deg=float(truth[i, 9]), alignment_start_s=0.0,
+                   alignment_end_s=0.0)
+
+    def after(a: FloatArray) -> FloatArray:
+        return a[a[:, 0] >= t_cut]
+
+    dataset = Dataset(imu=after(ds.imu), yaw_gyro=after(ds.yaw_gyro), wheels=after(ds.wheels),
+                      meta=meta, truth=after(new_truth))
+    return SimRun(dataset=dataset, clean_imu=after(run.clean_imu),
+                  wheel_ticks=after(run.wheel_ticks), drawn=run.drawn,
+                  imu_bias=after(run.imu_bias), trajectory=run.trajectory)

@@ -57,3 +57,26 @@ def geodetic_to_ned(latitude_rad: Num, longitude_rad: Num, height_m: Num,
     d = (geodetic_to_ecef(latitude_rad, longitude_rad, height_m)
          - geodetic_to_ecef(origin_lat_rad, origin_lon_rad, origin_height_m))
     return d @ _ecef_to_ned_matrix(origin_lat_rad, origin_lon_rad).T
+
+
+def _ned_to_ecef_offsets(ned_m: NDArray[np.float64], lat: float, lon: float
+                         ) -> NDArray[np.float64]:
+    return np.asarray(ned_m) @ _ecef_to_ned_matrix(lat, lon)
+
+
+def ned_to_ned(ned_m: NDArray[np.float64], lat0: float, lon0: float, h0: float, i: int
+               ) -> tuple[NDArray[np.float64], tuple[float, float, float]]:
+    """Tangent-plane NED rows about (lat0, lon0, h0) re-expressed about the geodetic point of
+    row ``i``; and that point (lat, lon rad; h m)."""
+    ecef = geodetic_to_ecef(lat0, lon0, h0) + _ned_to_ecef_offsets(ned_m, lat0, lon0)
+    x, y, z = ecef[i]
+    lon = float(np.arctan2(y, x))
+    p = float(np.hypot(x, y))
+    lat = float(np.arctan2(z, p * (1.0 - E2)))
+    h = 0.0
+    for _ in range(6):
+        _, rn = radii_m(lat)
+        h = p / np.cos(lat) - float(rn)
+        lat = float(np.arctan2(z, p * (1.0 - E2 * float(rn) / (float(rn) + h))))
+    ned = (ecef - geodetic_to_ecef(lat, lon, h)) @ _ecef_to_ned_matrix(lat, lon).T
+    return ned, (lat, lon, h)

@@ -8,6 +8,11 @@
 - ``stationary``: parked on a slight slope with the engine idling (noise, Allan deviation).
 - ``straight``: 30 s stationary, then a 2 km straight road over one hill at up to 15 m/s.
 - ``figure-eight``: 30 s stationary, then three figure eights of two 20 m circles at 6 m/s.
+- ``moving-start``: a drive of about 1.4 km over rolling ground whose data begin at 15 m/s in a
+  long curve, slowing for traffic in it and for a corner later: the simulator starts from rest
+  (it must), and the run is cut there (``sim.py``), so navigation has to start in motion.
+- ``stop-and-go``: the ``ntu-loop`` course with 30 s of alignment and four stops on the way
+  (5-12 s each, one on a slope), as in town.
 """
 
 from __future__ import annotations
@@ -134,3 +139,60 @@ def figure_eight(laps: int = 3) -> tuple[Trajectory, float]:
                       heading0_rad=heading0, superelevation_m=np.radians(1.0) * 20.0,
                       duration_s=float(speed.x[-1]), loop_length_m=length)
     return traj, alignment
+
+
+# moving-start: where the data begin (s after the simulated standstill), in the first curve.
+MOVING_START_CUT_S = 35.0
+
+
+def moving_start() -> tuple[Trajectory, float]:
+    """The drive and the time its data begin (the cut, inside the first curve at 15 m/s)."""
+    heading0 = np.radians(20.0)
+    segments: list[Segment] = [
+        Straight(260.0), Turn(120.0, 150.0, 40.0),  # accelerate to 15 m/s, a long curve
+        Straight(250.0), Turn(-60.0, 80.0, 25.0), Straight(200.0), Turn(90.0, 40.0, 15.0),
+        Straight(350.0), Turn(-45.0, 100.0, 20.0), Straight(120.0),
+    ]
+    xs, ks, starts = curvature_knots(segments)
+    length = starts[-1]
+    height = Fourier(length, (1, 2, 4), (6.0, 3.0, 1.0), (0.5, 1.7, 3.1))
+    bank = Fourier(length, (3, 5), (np.radians(0.8), np.radians(0.4)), (0.2, 1.1))
+    plan = SpeedPlan()
+    plan.wait(5.0)  # the simulator starts from rest; the data begin after the cut
+    plan.ramp(15.0, 14.0)
+    plan.cruise_to(starts[1] + 250.0)
+    plan.ramp(10.0, 5.0)  # traffic ahead, in the curve
+    plan.ramp(15.0, 6.0)
+    plan.cruise_to(starts[4])
+    plan.ramp_arriving(9.0, 5.0, starts[5])  # slow for the 40 m corner
+    plan.ramp(13.0, 8.0)
+    plan.ramp_arriving(0.0, 9.0, length)
+    plan.wait(8.0)
+    speed = plan.build()
+    traj = Trajectory(speed=speed, curvature=SmoothSteps(xs, ks), height=height, bank=bank,
+                      heading0_rad=heading0, superelevation_m=np.radians(2.0) * 60.0,
+                      duration_s=float(speed.x[-1]), loop_length_m=length)
+    return traj, MOVING_START_CUT_S
+
+
+def stop_and_go() -> tuple[Trajectory, float]:
+    """The ntu-loop course, 30 s of alignment, four stops on the way."""
+    heading0 = np.radians(NTU_HEADING_DEG)
+    base, _ = ntu_loop()
+    length = base.loop_length_m
+    assert length is not None
+    plan = SpeedPlan()
+    plan.wait(30.0)
+    for stop_at, wait_s, cruise in ((250.0, 8.0, 8.0), (600.0, 5.0, 7.0), (900.0, 12.0, 8.5),
+                                    (1300.0, 6.0, 7.5)):
+        plan.ramp(cruise, 8.0)
+        plan.ramp_arriving(0.0, 7.0, stop_at)
+        plan.wait(wait_s)
+    plan.ramp(7.0, 8.0)
+    plan.ramp_arriving(0.0, 7.0, length)
+    plan.wait(10.0)
+    speed = plan.build()
+    traj = Trajectory(speed=speed, curvature=base.curvature, height=base.height, bank=base.bank,
+                      heading0_rad=heading0, superelevation_m=base.superelevation_m,
+                      duration_s=float(speed.x[-1]), loop_length_m=length)
+    return traj, 30.0

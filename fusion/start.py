@@ -193,11 +193,12 @@ class RestDetector:
             b.kvh_n += 1
 
     def at_rest(self) -> bool | None:
-        """Over the last second: True at rest, False moving, None not known yet."""
-        if len(self.blocks) < _BLOCKS:
-            return None
+        """Over the last second: True at rest, False moving, None not known yet (rest takes a
+        second to see; wheels that turn say at once that the truck moves)."""
         if any(b.moving_samples >= 3 for b in self.blocks):
             return False
+        if len(self.blocks) < _BLOCKS:
+            return None
         means = np.array([b.imu.mean() for b in self.blocks])
         spread = means.max(axis=0) - means.min(axis=0)
         return bool(spread[:3].max() <= self.f_tol and spread[3:].max() <= self.w_tol)
@@ -225,7 +226,9 @@ class StartInfo:
             text = f"restored from a state {age} ({self.way.split('-')[1]})"
         else:
             return "not started"
-        return f"{text}, heading from the {self.heading_source.replace('_', ' ')}"
+        source = {"set_pose": "a set_pose", "restored": "the saved state"}.get(
+            self.heading_source, "the configuration")
+        return f"{text}, heading from {source}"
 
     def as_dict(self) -> dict[str, object]:
         return {"way": self.way, "words": self.words(), "heading_source": self.heading_source,
@@ -302,6 +305,10 @@ class Initialiser:
         self.position_from_set_pose = False
         self.prior = prior
         self._motion: _Motion | None = None
+        # Where the truck went since the start pose's moment (the first wheel sample, or a
+        # set_pose), in a frame turned by the start heading: an in-motion start begins a while
+        # later (the detector, the window).
+        self._dr: DeadReckoning | None = None
         self._last_t = -math.inf
         self._last_speed = 0.0
         self._first_ticks: tuple[int, int, int] | None = None
@@ -320,10 +327,12 @@ class Initialiser:
     def set_heading(self, heading_rad: float) -> None:
         self.heading_rad = heading_rad
         self.heading_source = "set_pose"
+        self._dr = DeadReckoning(self._last_t, 0.0, 0.0) if self._dr is not None else None
 
     def set_position(self, lat: float, lon: float, h: float) -> None:
         self.position = (lat, lon, h)
         self.position_from_set_pose = True
+        self._dr = DeadReckoning(self._last_t, 0.0, 0.0) if self._dr is not None else None
 
     def _drop_prior(self, why: str) -> None:
         self.notes.append(f"saved state ignored: {why}")
@@ -339,6 +348,8 @@ class Initialiser:
         m = self._motion
         if m is not None:
             m.imu.add(ax, ay, az, gx, gy, gz)
+        if self._dr is not None:
+            self._dr.yaw_rate(t, gz)
         if block is None:
             return
         rest = det.at_rest()
@@ -375,6 +386,9 @@ class Initialiser:
                modulus: int) -> None:
         speed = axle_speed(left, right, self.config.vehicle.wheel_radius_m)
         self._last_speed = speed
+        if self._dr is None:
+            self._dr = DeadReckoning(t, 0.0, 0.0)
+        self._dr.speed(t, speed)
         self.detector.wheels(t, speed)
         if self._first_ticks is None and modulus > 0:
             self._first_ticks = (left_ticks, right_ticks, modulus)
@@ -520,17 +534,20 @@ class Initialiser:
                 kvh_bias, scale = s.kvh_bias_rad_s, s.odometer_scale
                 age = prior.elapsed_s
                 way_info = "restored-moving"
-        # The window's displacement, at its heading and pitch.
-        dr = DeadReckoning(m.t0, heading0, pitch)
-        for ti, vi in zip(m.ts, m.vs, strict=True):
-            dr.speed(ti, vi * (1.0 + scale))
-        dr.yaw_rate_rad_s = wz
+        # Where it went since the start pose's moment, turned by the start heading, at the
+        # levelled pitch.
+        dr = self._dr
+        assert dr is not None
         dr.until(t)
+        k = 1.0 + scale
+        ch, sh = math.cos(heading0), math.sin(heading0)
+        north = (dr.north_m * ch - dr.east_m * sh) * k
+        east = (dr.north_m * sh + dr.east_m * ch) * k
         g = gravity(math.sin(lat0), h0)
         rm, rn = radii(math.sin(lat0))
-        lat = lat0 + dr.north_m / (rm + h0)
-        lon = lon0 + dr.east_m / ((rn + h0) * math.cos(lat0))
-        h = h0 - dr.down_m
+        lat = lat0 + north / (rm + h0)
+        lon = lon0 + east / ((rn + h0) * math.cos(lat0))
+        h = h0 + dr.distance_m * k * math.sin(pitch)
         yaw = heading0 + dr.turned_rad
         q = euler_quat(roll, pitch, yaw)
         c = quat_to_dcm(*q)
@@ -541,9 +558,10 @@ class Initialiser:
         f_std = max(m.imu.solve(lat, yaw).accel_std_mps2, 1e-3) / math.sqrt(m.imu.samples)
         tilt_std = math.sqrt(fp.accel_bias ** 2 + accel_std ** 2 + f_std ** 2) / g
         v_std = math.hypot(fp.wheel_speed_std / math.sqrt(len(m.vs)), fp.wheel_scale_std * v)
-        heading_var += (fp.gyro_bias * (t - m.t0)) ** 2
+        heading_var += (fp.gyro_bias * (t - dr.t0)) ** 2
         ekf = ErrorStateEkf(fp, tilt_std, fp.gyro_bias, v_std, math.sqrt(heading_var),
                             math.sqrt(max(pos_var)))
+        dr.heading_rad = yaw  # the variance's along/across split at the end heading
         win_var = dr.variance(fp.wheel_scale_std, math.sqrt(heading_var), tilt_std)
         for i in range(3):
             ekf.decouple(P0 + i, pos_var[i] + win_var[i])
