@@ -47,36 +47,11 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int | float):
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, list | tuple):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise TypeError(f"no TOML for {v!r}")
-
-
 def to_toml(tables: dict[str, Any]) -> str:
-    """A small TOML writer for nested dicts of scalars and arrays (tables last)."""
-    lines: list[str] = []
+    """The generated configuration as TOML (the one writer, :func:`daemon.schema.dumps_toml`)."""
+    from daemon.schema import dumps_toml
 
-    def emit(prefix: str, d: dict[str, Any]) -> None:
-        scalars = {k: v for k, v in d.items() if not isinstance(v, dict)}
-        subs = {k: v for k, v in d.items() if isinstance(v, dict)}
-        if prefix and scalars:
-            lines.append(f"[{prefix}]")
-        for k, v in scalars.items():
-            lines.append(f"{k} = {_toml_value(v)}")
-        if scalars:
-            lines.append("")
-        for k, v in subs.items():
-            emit(f"{prefix}.{k}" if prefix else k, v)
-
-    emit("", tables)
-    return "\n".join(lines)
+    return dumps_toml(tables)
 
 
 @dataclass(slots=True)

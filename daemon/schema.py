@@ -145,36 +145,9 @@ def to_dict(obj: Any) -> dict[str, Any]:
     return out
 
 
-def _toml_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        return repr(value)
-    if isinstance(value, str):
-        escaped = value.replace("\\", "\\\\").replace('"', '\\"')
-        return f'"{escaped}"'
-    if isinstance(value, list):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    raise TypeError(f"cannot write {type(value).__name__} to TOML")
+def dumps_toml(data: typing.Mapping[str, Any]) -> str:
+    """Nested dicts of scalars and arrays as TOML (configurations, meta.toml): tomli-w, whose
+    strings are right for every character (newlines, control characters, beyond the BMP)."""
+    import tomli_w
 
-
-def dumps_toml(data: typing.Mapping[str, Any], table: str = "") -> str:
-    """Serialise nested dicts of scalars and arrays as TOML (enough for configs and meta.toml)."""
-    lines: list[str] = []
-    subtables: list[tuple[str, typing.Mapping[str, Any]]] = []
-    for name, value in data.items():
-        if isinstance(value, dict):
-            subtables.append((name, value))
-        else:
-            lines.append(f"{name} = {_toml_value(value)}")
-    text = ""
-    if table and (lines or not subtables):
-        text += f"[{table}]\n"
-    if lines:
-        text += "\n".join(lines) + "\n"
-    for name, sub in subtables:
-        full = f"{table}.{name}" if table else name
-        text += ("\n" if text else "") + dumps_toml(sub, full)
-    return text
+    return tomli_w.dumps(data)
