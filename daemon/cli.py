@@ -3,6 +3,19 @@
 Each subcommand is a module in ``daemon/commands/`` exposing ``NAME``, ``HELP``,
 ``add_arguments(parser)`` and ``run(args) -> int``; a command exists when its module does.
 Modules import their heavy dependencies inside ``run`` so that ``--help`` stays fast.
+
+Rules every command follows (``tests/daemon/test_cli_rules.py``):
+
+- a usage error (unknown option, bad value, missing argument) prints the command's usage line
+  and the reason and exits 64 (EX_USAGE), argparse's own errors included (argparse says 2);
+  a command's own check raises :class:`daemon.cli_types.UsageError` for the same result;
+- ``--version`` prints the installed version;
+- a closed standard output (``aided-ins evaluate --json | head -c 300``) ends the command
+  quietly with 141 (128 + SIGPIPE, what a C program killed by that signal reports), no
+  traceback;
+- the same option means the same thing everywhere: ``--mode`` is the filter mode (paper or
+  extended), ``--duration S`` the seconds of the run's own time (simulated time where the
+  devices are simulated) after which it stops, ``--seed N`` the simulator's seed.
 """
 
 from __future__ import annotations
@@ -10,12 +23,28 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import pkgutil
 import sys
 from collections.abc import Sequence
 from types import ModuleType
+from typing import NoReturn
 
 from daemon import commands
+from daemon.cli_types import UsageError
+from daemon.exit_codes import EX_USAGE
+
+# What a process killed by SIGPIPE reports to a shell; the pipe's reader has gone.
+EXIT_BROKEN_PIPE = 128 + 13
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with the sysexits status for bad usage (64, not 2). Sub-parsers are made of
+    the parent's class, so every subcommand behaves alike."""
+
+    def error(self, message: str) -> NoReturn:
+        self.print_usage(sys.stderr)
+        self.exit(EX_USAGE, f"{self.prog}: error: {message}\n")
 
 
 def _command_modules() -> list[ModuleType]:
@@ -24,28 +53,67 @@ def _command_modules() -> list[ModuleType]:
     return [importlib.import_module(f"daemon.commands.{name}") for name in names]
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+def version() -> str:
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as installed
+
+    try:
+        return installed("aided-ins")
+    except PackageNotFoundError:  # run from a source tree that was never installed
+        return "unknown (not installed)"
+
+
+def build_parser() -> Parser:
+    parser = Parser(
         prog="aided-ins",
         description="MCRA noise reduction and multi-aided INS for a ground vehicle.",
     )
+    parser.add_argument("--version", action="version", version=f"aided-ins {version()}")
     parser.add_argument("-v", "--verbose", action="count", default=0,
                         help="more log output (-vv for debug)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for module in _command_modules():
         p = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
         module.add_arguments(p)
-        p.set_defaults(handler=module.run)
+        p.set_defaults(handler=module.run, usage_parser=p)
     return parser
 
 
+def _quiet_stdout() -> None:
+    """Point standard output at /dev/null, so the interpreter's last flush finds no pipe."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):  # no file descriptor (a test's captured stream)
+        pass
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except BrokenPipeError:  # --help or a command's output into a closed pipe
+        _quiet_stdout()
+        return EXIT_BROKEN_PIPE
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # reported by the (sub)command they were given to, with its usage line
+        usage: argparse.ArgumentParser = getattr(args, "usage_parser", parser)
+        usage.error(f"unrecognized arguments: {' '.join(extra)}")
     level = logging.WARNING - 10 * min(args.verbose, 2)
     logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     try:
-        return int(args.handler(args))
+        code = int(args.handler(args))
+        sys.stdout.flush()  # a closed pipe shows here, where it can be caught
+        return code
+    except UsageError as exc:
+        sub: argparse.ArgumentParser = args.usage_parser
+        sub.print_usage(sys.stderr)
+        print(f"{sub.prog}: error: {exc}", file=sys.stderr)
+        return EX_USAGE
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

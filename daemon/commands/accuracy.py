@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 
-from daemon.exit_codes import EX_USAGE
+from daemon.cli_types import UsageError, integer
 
 NAME = "accuracy"
 HELP = "simulate several seeds and print the accuracy of each filter configuration"
@@ -28,7 +27,8 @@ COLUMNS = (
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default="ntu-loop", help="simulated run (default ntu-loop)")
-    parser.add_argument("--seeds", type=int, default=10, help="number of seeds (0..N-1)")
+    parser.add_argument("--seeds", type=integer(1), default=10, metavar="N",
+                        help="simulate seeds 0..N-1 (default 10)")
     parser.add_argument("--json", action="store_true", help="print the per-seed figures as JSON")
     parser.add_argument("--quiet", action="store_true", help="no progress display")
 
@@ -42,10 +42,9 @@ def run(args: argparse.Namespace) -> int:
     from fusion.replay import replay
     from fusion.sim import SCENARIOS, simulate
 
-    if args.scenario not in SCENARIOS or args.seeds < 1:
-        print(f"aided-ins accuracy: need a scenario of {SCENARIOS} and --seeds >= 1",
-              file=sys.stderr)
-        return EX_USAGE
+    if args.scenario not in SCENARIOS:
+        raise UsageError(f"--scenario: unknown scenario {args.scenario!r}; choose one of "
+                         f"{', '.join(SCENARIOS)}")
     results: dict[str, list[dict[str, float]]] = {label: [] for label, *_ in CONFIGS}
     progress = Progress("accuracy", float(args.seeds * len(CONFIGS)), enabled=not args.quiet)
     done = 0

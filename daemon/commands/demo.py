@@ -16,24 +16,24 @@ import sys
 import time
 from pathlib import Path
 
-from daemon.exit_codes import EX_DATAERR, EX_SOFTWARE, EX_USAGE
+from daemon.cli_types import add_duration, add_mode, add_seed, number
+from daemon.exit_codes import EX_DATAERR, EX_SOFTWARE
 
 NAME = "demo"
 HELP = "run the bench: simulated truck -> fake devices -> daemon -> zenoh -> accuracy vs truth"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--speed", type=float, default=4.0,
+    parser.add_argument("--speed", type=number(1.0), default=4.0, metavar="X",
                         help="device time per wall-clock second (default 4; 1 = real time)")
     parser.add_argument("--scenario", default="ntu-loop",
                         help="simulator scenario (default ntu-loop; 'straight' is shorter)")
-    parser.add_argument("--seed", type=int, default=1, help="simulator seed (default 1)")
-    parser.add_argument("--duration", type=float, default=None, metavar="S",
-                        help="stop after S seconds of simulated time (default: the whole run)")
-    parser.add_argument("--mode", choices=("paper", "extended"), default="extended",
-                        help="filter configuration (default extended)")
+    add_seed(parser, default=1)
+    add_duration(parser, "stop after S seconds of simulated time (default: the whole run)")
+    add_mode(parser)
     parser.add_argument("--no-mcra", action="store_true", help="fuse the raw accelerometers")
-    parser.add_argument("--pose-rate", type=float, default=20.0,
+    parser.add_argument("--pose-rate-hz", type=number(0.0, strictly=True), default=20.0,
+                        metavar="HZ",
                         help="published poses per second of device time (default 20)")
     parser.add_argument("--out", type=Path, default=Path("aided-ins-demo"),
                         help="results: poses.csv, truth.csv, metrics.json, figures, logs "
@@ -46,12 +46,9 @@ def run(args: argparse.Namespace) -> int:
     from daemon.commands.evaluate import LABELS
     from daemon.progress import Progress
 
-    if not (args.speed > 0 and math.isfinite(args.speed)):
-        print("aided-ins demo: --speed must be a positive number", file=sys.stderr)
-        return EX_USAGE
     work = args.out / "bench"
     opts = BenchOptions(scenario=args.scenario, seed=args.seed, speed=args.speed,
-                        duration_s=args.duration, pose_rate_hz=args.pose_rate, mode=args.mode,
+                        duration_s=args.duration, pose_rate_hz=args.pose_rate_hz, mode=args.mode,
                         mcra=not args.no_mcra, workdir=work)
     bench = Bench(opts)
     print(f"aided-ins demo: {args.scenario} seed {args.seed} at x{args.speed:g}; "

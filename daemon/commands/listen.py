@@ -15,7 +15,8 @@ import time
 from collections import deque
 from typing import Any
 
-from daemon.exit_codes import EX_UNAVAILABLE, EX_USAGE
+from daemon.cli_types import UsageError, add_duration, integer, number
+from daemon.exit_codes import EX_UNAVAILABLE
 
 NAME = "listen"
 HELP = "print the poses and status a daemon publishes over zenoh, with their rates"
@@ -26,15 +27,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="zenoh endpoint of the daemon or a router "
                              "(repeatable; default tcp/127.0.0.1:7447)")
     parser.add_argument("--prefix", default="truck/nav", help="key prefix (default truck/nav)")
-    parser.add_argument("--mode", choices=("client", "peer"), default="client",
+    parser.add_argument("--zenoh-mode", choices=("client", "peer"), default="client",
                         help="zenoh mode of this listener (default client)")
     parser.add_argument("--all", action="store_true",
                         help="print every pose as JSON (default: one summary line a second)")
-    parser.add_argument("--count", type=int, default=0,
+    parser.add_argument("--count", type=integer(0), default=0, metavar="N",
                         help="exit after this many poses (default: run until interrupted)")
-    parser.add_argument("--duration", type=float, default=0.0,
-                        help="exit after this many seconds (default: run until interrupted)")
-    parser.add_argument("--wait", type=float, default=30.0, metavar="S",
+    add_duration(parser, "exit after S seconds (default: run until interrupted)")
+    parser.add_argument("--wait", type=number(0.0), default=30.0, metavar="S",
                         help="keep trying to reach the daemon for this long before giving up "
                              "with exit 69 (default 30; 0: one try)")
     tls = parser.add_argument_group("TLS and authentication (as the daemon's [zenoh] table)")
@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
 
     endpoints = args.connect or ["tcp/127.0.0.1:7447"]
     table = ZenohSection(
-        mode=args.mode, listen=[], connect=endpoints, prefix=args.prefix.rstrip("/"),
+        mode=args.zenoh_mode, listen=[], connect=endpoints, prefix=args.prefix.rstrip("/"),
         tls=ZenohTls(root_ca_certificate=args.tls_ca, certificate=args.tls_cert,
                      private_key=args.tls_key, mutual=bool(args.tls_cert)),
         auth=ZenohAuth(user=args.user, password_file=args.password_file))
@@ -79,8 +79,7 @@ def run(args: argparse.Namespace) -> int:
         names = {"connect": "--connect", "prefix": "--prefix", "tls": "--tls-*",
                  "auth": "--user/--password-file"}
         option = names.get(exc.key.split(".")[1].split("[")[0], exc.key)
-        print(f"aided-ins listen: {option}: {exc.rule}", file=sys.stderr)
-        return EX_USAGE
+        raise UsageError(f"{option}: {exc.rule}") from None
     prefix = args.prefix.rstrip("/")
     lock = threading.Lock()
     arrivals: deque[float] = deque(maxlen=2000)

@@ -15,7 +15,8 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-from daemon.exit_codes import EX_CANTCREAT, EX_DATAERR, EX_USAGE
+from daemon.cli_types import UsageError
+from daemon.exit_codes import EX_CANTCREAT, EX_DATAERR
 
 NAME = "plot"
 HELP = "draw figures (PNG) from a dataset directory or a run"
@@ -70,8 +71,7 @@ def _run_mcra(args: argparse.Namespace) -> int:
                                      ("floor", args.floor)) if v is not None}
         params = replace(params, **changes)
     except ValueError as exc:
-        print(f"aided-ins plot mcra: {exc}", file=sys.stderr)
-        return EX_USAGE
+        raise UsageError(str(exc)) from None
     try:
         dataset = read_dataset(args.dataset)
     except DatasetError as exc:

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
-from daemon.exit_codes import EX_CANTCREAT, EX_DATAERR, EX_USAGE
+from daemon.cli_types import add_mode, number
+from daemon.exit_codes import EX_CANTCREAT, EX_DATAERR
 
 NAME = "replay"
 HELP = "replay a dataset directory through the fusion pipeline and write OUT/poses.csv"
@@ -20,12 +20,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "directory of them)")
     parser.add_argument("--out", type=Path, required=True, metavar="OUT",
                         help="output directory (poses.csv and counters.json)")
-    parser.add_argument("--mode", choices=("paper", "extended"), default="paper",
-                        help="filter configuration (default: paper, the paper's 9 states)")
+    add_mode(parser)
     parser.add_argument("--no-mcra", action="store_true", help="fuse the raw accelerometers")
     parser.add_argument("--free", action="store_true",
                         help="free-running INS after alignment (no aiding)")
-    parser.add_argument("--pose-rate-hz", type=float, default=50.0, metavar="HZ",
+    parser.add_argument("--pose-rate-hz", type=number(0.0), default=50.0, metavar="HZ",
                         help="poses written per second, on the grid the daemon publishes on "
                              "(default 50, the daemon's default zenoh.pose_rate_hz; 0: every "
                              "IMU sample)")
@@ -45,9 +44,6 @@ def run(args: argparse.Namespace) -> int:
     from fusion.pipeline import PipelineConfig
     from fusion.replay import on_grid, replay
 
-    if not (args.pose_rate_hz >= 0.0 and math.isfinite(args.pose_rate_hz)):
-        print("aided-ins replay: --pose-rate-hz must be a number >= 0", file=sys.stderr)
-        return EX_USAGE
     try:
         dataset = read_dataset(args.dataset, truth=False)
     except DatasetError as exc:
