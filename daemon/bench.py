@@ -72,7 +72,9 @@ class BenchOptions:
     loop: bool = False  # loop the fakes' streams (runs longer than the scenario)
     fake_tick_s: float = 0.02
     daemon_debug: bool = False  # -vv: debug log (thread ids, every state change)
-    ros2_odometry_key: str = ""
+    # More configuration, table by table (merged into the generated one), e.g.
+    # {"foxglove": {"enabled": True, "port": 0}, "zenoh": {"ros2": {"enabled": True}}}.
+    config_tables: dict[str, dict[str, Any]] = field(default_factory=dict)
     # Alignment the daemon is told to do (simulator s); None: the scenario's stationary span.
     alignment_s: float | None = None
     extra_env: dict[str, str] = field(default_factory=dict)  # e.g. NOTIFY_SOCKET
@@ -134,13 +136,12 @@ class Bench:
         m = self.meta
         o = self.opts
         zenoh: dict[str, Any] = {"mode": o.zenoh_mode, "prefix": o.prefix,
-                                 "pose_rate_hz": o.pose_rate_hz,
-                                 "ros2_odometry_key": o.ros2_odometry_key}
+                                 "pose_rate_hz": o.pose_rate_hz}
         if o.zenoh_mode == "client":
             zenoh["connect"] = [self.router_endpoint]
         else:
             zenoh["listen"] = [self.endpoint]
-        return {
+        cfg: dict[str, Any] = {
             "version": 1,
             "devices": {
                 "imu": {"port": self.links["dmars"]},
@@ -160,6 +161,9 @@ class Bench:
             "zenoh": zenoh,
             "recording": {"enabled": o.record, "directory": str(self.recordings)},
         }
+        for table, values in o.config_tables.items():
+            cfg.setdefault(table, {}).update(values)
+        return cfg
 
     def write_config(self) -> None:
         self.config_path.write_text(to_toml(self.config_dict()))

@@ -153,6 +153,22 @@ class ZenohAccess:
 
 
 @dataclass(slots=True)
+class ZenohRos2:
+    """ROS 2 over zenoh-bridge-ros2dds: the bridge maps a ROS topic ``/odom`` to the zenoh key
+    ``odom`` (the name without its leading slash), under its namespace if it has one."""
+
+    enabled: bool = False
+    # The bridge's namespace (its ``namespace`` setting), e.g. "truck1": keys truck1/odom ...
+    namespace: str = ""
+    odom_topic: str = field(default="/odom", metadata={"nonempty": True})
+    tf_topic: str = field(default="/tf", metadata={"nonempty": True})
+    map_frame: str = field(default="map", metadata={"nonempty": True})
+    odom_frame: str = field(default="odom", metadata={"nonempty": True})
+    base_frame: str = field(default="base_link", metadata={"nonempty": True})
+    imu_frame: str = field(default="imu_link", metadata={"nonempty": True})
+
+
+@dataclass(slots=True)
 class ZenohSection:
     mode: str = field(default="peer", metadata={"choices": ("peer", "client")})
     listen: list[str] = field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
@@ -164,11 +180,21 @@ class ZenohSection:
     prefix: str = field(default="truck/nav", metadata={"nonempty": True})
     # Pose publications per second; at most the IMU rate (0 = every IMU sample).
     pose_rate_hz: float = field(default=50.0, metadata={"min": 0.0, "max": 1000.0})
-    # Key for nav_msgs/Odometry in CDR for zenoh-bridge-ros2dds; empty = off.
-    ros2_odometry_key: str = ""
+    # nav_msgs/Odometry and tf2_msgs/TFMessage in CDR for zenoh-bridge-ros2dds.
+    ros2: ZenohRos2 = field(default_factory=ZenohRos2)
     tls: ZenohTls = field(default_factory=ZenohTls)
     auth: ZenohAuth = field(default_factory=ZenohAuth)
     access: ZenohAccess = field(default_factory=ZenohAccess)
+
+
+@dataclass(slots=True)
+class FoxgloveSection:
+    """A Foxglove WebSocket server in the daemon: the recording's channels, live (off by
+    default). It has no authentication: bind it to this host or the truck's LAN address."""
+
+    enabled: bool = False
+    host: str = field(default="127.0.0.1", metadata={"nonempty": True})  # an IP address here
+    port: int = field(default=8765, metadata={"min": 0, "max": 65535})  # 0: any free port
 
 
 @dataclass(slots=True)
@@ -195,6 +221,7 @@ class Config:
     initial_pose: InitialPose = field(default_factory=_bench_pose)
     zenoh: ZenohSection = field(default_factory=ZenohSection)
     recording: RecordingSection = field(default_factory=RecordingSection)
+    foxglove: FoxgloveSection = field(default_factory=FoxgloveSection)
     logging: LoggingSection = field(default_factory=LoggingSection)
 
 
@@ -202,6 +229,9 @@ class Config:
 _REMOVED_KEYS = {
     ("devices", "wheels", "counter_bits"):
         "removed: the DBC defines the tick counters' width (devices.wheels.dbc)",
+    ("zenoh", "ros2_odometry_key"):
+        "removed: [zenoh.ros2] replaces it (enabled, namespace, odom_topic); "
+        "zenoh-bridge-ros2dds maps the ROS topic /odom to the key odom, not rt/odom",
 }
 
 
@@ -259,6 +289,20 @@ def _check_cross_rules(cfg: Config) -> None:
     from daemon.zenoh_config import check_zenoh
 
     check_zenoh(cfg.zenoh)
+    _check_foxglove(cfg.foxglove)
+
+
+def _check_foxglove(f: FoxgloveSection) -> None:
+    import ipaddress
+
+    try:
+        address = ipaddress.ip_address(f.host)
+    except ValueError:
+        raise SchemaError("foxglove.host", f"must be an IP address of this host, got "
+                          f"{f.host!r}") from None
+    if address.is_unspecified:
+        raise SchemaError("foxglove.host", f"{f.host!r} would listen on every network; give "
+                          "this host's address on the one it serves (127.0.0.1 or the LAN's)")
 
 
 def config_from_dict(data: dict[str, object], source: str = "<config>", *,

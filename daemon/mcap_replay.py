@@ -1,7 +1,9 @@
 """Replay an aided-ins MCAP recording through the pipeline, and check it against the poses the
 daemon published.
 
-The recording holds the samples in the order the fusion thread took them (``/samples``), the
+The recording holds the samples in the order the fusion thread took them (``/samples/imu``,
+``/samples/yaw_gyro``, ``/samples/wheels`` as JSON; one binary ``/samples`` channel in older
+recordings), the
 other inputs of that thread in place (``/clock``: the UTC offset, ``/set_pose``), the pipeline
 configuration (metadata ``config``) and the published poses. Feeding the same inputs in the
 same order to a :class:`daemon.navcore.NavCore` built from the same configuration gives the
@@ -22,8 +24,8 @@ from daemon.exit_codes import EX_CANTCREAT, EX_DATAERR
 from daemon.mcap_read import read_recording
 from daemon.messages import parse_set_pose
 from daemon.navcore import NavCore, make_core
-from daemon.pose_json import encode_pose
-from daemon.sample_codec import decode_sample
+from daemon.pose_json import PoseFrame, encode_pose
+from daemon.sample_codec import SAMPLE_TOPICS, decode_sample, decode_sample_json
 from daemon.timescale import TimeScale
 from fusion.measurements import Estimate
 
@@ -101,6 +103,8 @@ def replay_recording(paths: Iterable[Path]) -> ReplayResult:
     prefix = ""
     seq = 0
     utc_offset = 0.0
+    frame = PoseFrame()
+    sample_topics = set(SAMPLE_TOPICS.values())
     for path in files:
         rec = read_recording(path)
         result.complete &= rec.complete
@@ -110,13 +114,19 @@ def replay_recording(paths: Iterable[Path]) -> ReplayResult:
             result.same_code = recorded_code is None or recorded_code == code_fingerprint()
             core = make_core(cfg, TimeScale(float(rec.metadata.get("time_scale", "1"))))
             prefix = cfg.zenoh.prefix.rstrip("/")
+            p = cfg.initial_pose
+            # The pose format the recording has (1: before the version key existed).
+            frame = PoseFrame(p.latitude_deg, p.longitude_deg, p.height_m,
+                              int(rec.metadata.get("pose_version", "1")))
         pose_topic = f"{prefix}/pose"
         for m in rec.messages:
-            if m.topic == "/samples":
+            if m.topic in sample_topics or m.topic == "/samples":
                 result.samples += 1
-                for est in core.push(decode_sample(m.data)):
+                sample = (decode_sample(m.data) if m.topic == "/samples"
+                          else decode_sample_json(m.topic, m.data))
+                for est in core.push(sample):
                     result.estimates.append(est)
-                    result.poses.append(encode_pose(est, seq, utc_offset))
+                    result.poses.append(encode_pose(est, seq, utc_offset, frame))
                     seq += 1
             elif m.topic == "/clock":
                 utc_offset = float(json.loads(m.data)["utc_offset_s"])

@@ -30,6 +30,11 @@ Sample = ImuSample | YawGyroSample | WheelSample
 # An aiding sensor silent (or invalid) this long in device time makes the solution degraded.
 AIDING_TIMEOUT_S = 0.5
 
+# Pipeline counters whose every increment may make the published pose jump (a filter reset):
+# with the accepted set_pose requests they are :attr:`NavCore.corrections`, which ROS's
+# map -> odom takes up (daemon.ros_frames). Name a new kind of jump here.
+CORRECTION_COUNTERS: tuple[str, ...] = ("resets",)
+
 
 class PipelineLike(Protocol):
     def push_imu(self, sample: ImuSample) -> Any: ...
@@ -103,6 +108,7 @@ class NavCore:
     problems: dict[str, str] = field(default_factory=dict)
     last_estimate: Estimate | None = None
     last_imu_t: float = -math.inf
+    set_pose_applied: int = 0
     _yaw: AidingHealth = field(init=False)
     _wheels: AidingHealth = field(init=False)
     _period_s: float = field(init=False)
@@ -152,7 +158,16 @@ class NavCore:
                          r.height_m)
         if r.heading_deg is not None:
             set_heading(math.radians(r.heading_deg))
+        self.set_pose_applied += 1
         return True
+
+    @property
+    def corrections(self) -> int:
+        """Announced jumps of the published pose so far: accepted set_pose requests and the
+        pipeline's :data:`CORRECTION_COUNTERS`. A pose made after it changed may have jumped."""
+        counters = getattr(self.pipeline, "counters", None)
+        return self.set_pose_applied + sum(int(getattr(counters, name, 0))
+                                           for name in CORRECTION_COUNTERS)
 
     # ---- internals -------------------------------------------------------------------------
     def _note(self, h: AidingHealth, t: float, valid: bool) -> None:

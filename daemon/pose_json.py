@@ -1,20 +1,26 @@
 """The published pose as JSON: the wire schema of ``<prefix>/pose``.
 
-One UTF-8 JSON object per sample (encoding ``application/json``)::
+One UTF-8 JSON object per sample (encoding ``application/json``); its JSON Schema, with units
+and descriptions, is ``daemon/data/pose.schema.json`` (package data, :func:`pose_schema`), and
+the MCAP channel of the pose uses the same schema::
 
     {
+      "version": 2,                       # of this format (1 had no version, frames, origin)
       "seq": 1234,                        # publication counter since the daemon started
       "t_mono": 5123.455,                 # s, host CLOCK_MONOTONIC at which the pose is valid
       "utc": "2026-12-13T19:23:22.123456Z",  # the same instant in UTC (ISO 8601)
       "state": "navigating",              # initializing | aligning | navigating | degraded | lost
       "ned_m": [north, east, down],       # position about the configured origin, m
-      "lat_deg": 1.3483, "lon_deg": 103.6831, "height_m": -20.0,   # WGS-84 geodetic
+      "lat_deg": 1.3483, "lon_deg": 103.6831,       # WGS-84 geodetic
+      "height_m": -20.0,                  # m above the WGS-84 ellipsoid (not mean sea level)
       "vel_ned_mps": [vn, ve, vd],        # velocity, m/s, NED
       "rpy_deg": [roll, pitch, yaw],      # ZYX Euler body (FRD) -> NED; yaw 0..360 from north
       "quat_wxyz": [w, x, y, z],          # the same attitude as a unit quaternion
       "std": {                            # one-sigma standard deviations
         "ned_m": [sn, se, sd], "vel_ned_mps": [svn, sve, svd], "rpy_deg": [sr, sp, sy]
-      }
+      },
+      "frames": {"nav": "NED", "body": "FRD"},  # the axes of the numbers above
+      "origin": {"lat_deg": .., "lon_deg": .., "height_m": ..}  # of ned_m (WGS-84, ellipsoidal)
     }
 
 Only ``state`` says whether the pose may be used: ``lost`` means the IMU is gone and the
@@ -26,20 +32,53 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import dataclass
 from datetime import UTC, datetime
+from functools import cache
+from importlib import resources
 from typing import Any
 
 from fusion.measurements import Estimate, NavState
+
+POSE_VERSION = 2
+POSE_SCHEMA_NAME = "aided_ins.Pose"
+# The keys version 2 added; a version-1 recording replays without them.
+_V2_KEYS = ("version", "frames", "origin")
+
+
+@dataclass(frozen=True, slots=True)
+class PoseFrame:
+    """What every pose of one daemon shares: the origin of its NED position (WGS-84, degrees
+    and m above the ellipsoid) and the version of the format written."""
+
+    origin_lat_deg: float = 0.0
+    origin_lon_deg: float = 0.0
+    origin_height_m: float = 0.0
+    version: int = POSE_VERSION
+
+
+@cache
+def pose_schema_text() -> str:
+    """The pose's JSON Schema as shipped (``daemon/data/pose.schema.json``)."""
+    return resources.files("daemon").joinpath("data/pose.schema.json").read_text("utf-8")
+
+
+def pose_schema() -> dict[str, Any]:
+    schema: dict[str, Any] = json.loads(pose_schema_text())
+    return schema
 
 
 def utc_iso(unix_s: float) -> str:
     return datetime.fromtimestamp(unix_s, UTC).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
 
 
-def pose_dict(est: Estimate, seq: int, utc_offset_s: float) -> dict[str, Any]:
+def pose_dict(est: Estimate, seq: int, utc_offset_s: float,
+              frame: PoseFrame | None = None) -> dict[str, Any]:
     """The pose object; ``utc_offset_s`` = UTC (unix s) minus monotonic s at publication."""
     d = math.degrees
-    return {
+    f = frame or PoseFrame()
+    obj: dict[str, Any] = {
+        "version": f.version,
         "seq": seq,
         "t_mono": est.t,
         "utc": utc_iso(est.t + utc_offset_s),
@@ -56,11 +95,19 @@ def pose_dict(est: Estimate, seq: int, utc_offset_s: float) -> dict[str, Any]:
             "vel_ned_mps": [est.std_vn, est.std_ve, est.std_vd],
             "rpy_deg": [d(est.std_roll_rad), d(est.std_pitch_rad), d(est.std_yaw_rad)],
         },
+        "frames": {"nav": "NED", "body": "FRD"},
+        "origin": {"lat_deg": f.origin_lat_deg, "lon_deg": f.origin_lon_deg,
+                   "height_m": f.origin_height_m},
     }
+    if f.version < 2:
+        for key in _V2_KEYS:
+            del obj[key]
+    return obj
 
 
-def encode_pose(est: Estimate, seq: int, utc_offset_s: float) -> bytes:
-    return json.dumps(pose_dict(est, seq, utc_offset_s), separators=(",", ":"),
+def encode_pose(est: Estimate, seq: int, utc_offset_s: float,
+                frame: PoseFrame | None = None) -> bytes:
+    return json.dumps(pose_dict(est, seq, utc_offset_s, frame), separators=(",", ":"),
                       allow_nan=True).encode()
 
 

@@ -9,26 +9,23 @@ a second, each costing more CPU than the record). Files go to the configured dir
 loses at most that much. Any OSError (ENOSPC above all) stops recording, says why in
 :attr:`Recorder.error`, and drops further records; navigation carries on.
 
-Channels (``message_encoding``):
+Channels, their encodings and schemas: :mod:`daemon.channels` (the same table the live Foxglove
+view uses).
 
-- ``/raw/<device>`` (``aided-ins.raw``): the bytes one read returned; ``publish_time`` is the
-  receive time stamp, ns on the host monotonic clock
-- ``/raw/can`` (``aided-ins.can``): ``<I`` arbitration id, ``<B`` flags (1 extended, 2 remote,
-  4 error), ``<B`` length, then the data
-- ``/samples`` (``aided-ins.samples``): the samples in the exact order the fusion thread took
-  them, see :mod:`daemon.sample_codec` — this is what replay feeds the pipeline
-- ``/set_pose``, ``/clock`` (JSON): inputs to the fusion thread other than samples
-- ``<prefix>/pose``, ``<prefix>/status`` (``json`` with a JSON schema): what was published
-
-``log_time`` is UTC ns (for Foxglove's timeline); ``publish_time`` the host monotonic ns.
-The metadata record ``aided-ins`` holds the configuration text and the version.
+Times: ``publish_time`` is the host monotonic ns at which a record was received or published
+(what the service saw); ``log_time`` (Foxglove's timeline) is UTC ns on the device clock: a
+sample at its own measurement time, a pose at its stamp, anything else at its receive time
+mapped onto that clock. On a truck the device clock is the host's; on the bench (time scale X)
+device time runs X times faster than the host's, so the timeline of a bench run is the drive
+it simulated, not the wall time it took. The metadata record ``aided-ins`` holds the
+configuration text, the version, ``time_scale`` and ``utc_offset_ns`` (log time = device ns +
+that offset).
 """
 
 from __future__ import annotations
 
 import contextlib
 import errno
-import json
 import logging
 import struct
 import threading
@@ -41,30 +38,19 @@ from typing import BinaryIO
 
 from mcap.writer import CompressionType, Writer
 
+from daemon.channels import spec_for
+from daemon.sample_codec import Sample, sample_json
 from daemon.thread_names import name_this_thread
 
 log = logging.getLogger(__name__)
 
-RAW_ENCODING = "aided-ins.raw"
-CAN_ENCODING = "aided-ins.can"
-SAMPLES_ENCODING = "aided-ins.samples"
-
-_POSE_SCHEMA = {
-    "type": "object",
-    "title": "aided-ins pose",
-    "properties": {
-        "seq": {"type": "integer"}, "t_mono": {"type": "number"}, "utc": {"type": "string"},
-        "state": {"type": "string"},
-        "ned_m": {"type": "array", "items": {"type": "number"}},
-        "lat_deg": {"type": "number"}, "lon_deg": {"type": "number"},
-        "height_m": {"type": "number"},
-        "vel_ned_mps": {"type": "array", "items": {"type": "number"}},
-        "rpy_deg": {"type": "array", "items": {"type": "number"}},
-        "quat_wxyz": {"type": "array", "items": {"type": "number"}},
-        "std": {"type": "object"},
-    },
+# What the raw channels hold, in the channel's own metadata (no schema can say it).
+_RAW_FORMAT = {
+    "aided-ins.raw": "the bytes one serial read returned; publish_time: host monotonic ns at "
+                     "receipt",
+    "aided-ins.can": "<I arbitration id, <B flags (1 extended, 2 remote, 4 error), <B length, "
+                     "the data; publish_time: host monotonic ns at receipt",
 }
-_OBJECT_SCHEMA = {"type": "object"}
 
 def can_record(arbitration_id: int, data: bytes, is_extended: bool = False,
                is_remote: bool = False, is_error: bool = False) -> bytes:
@@ -92,7 +78,7 @@ class Recorder:
                  metadata: dict[str, str] | None = None, prefix: str = "truck/nav",
                  queue_size: int = 100_000,
                  opener: Callable[[Path], BinaryIO] | None = None,
-                 write_period_s: float = 0.1) -> None:
+                 write_period_s: float = 0.1, time_scale: float = 1.0) -> None:
         self.directory = Path(directory)
         self.max_file_bytes = max_file_bytes
         self.flush_interval_s = flush_interval_s
@@ -104,23 +90,37 @@ class Recorder:
         self._opener = opener or (lambda p: p.open("wb"))
         self.write_period_s = min(write_period_s, flush_interval_s)
         # deque append/popleft are atomic: producers never wait for the writer.
-        self._queue: deque[tuple[str, int, bytes]] = deque()
+        self._queue: deque[tuple[str, int, int, bytes]] = deque()
         self._queue_size = queue_size
         self._closing = threading.Event()
-        # One UTC offset per recording: log_time stays monotonic, and readable as wall time.
-        self._utc_offset_ns = time.time_ns() - time.monotonic_ns()
+        # One offset per recording: log_time stays monotonic, and readable as UTC; host times
+        # are mapped onto the device clock (time_scale: the bench's, 1 on a truck).
+        self.time_scale = time_scale
+        self._utc_offset_ns = time.time_ns() - round(time.monotonic_ns() * time_scale)
         self._stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
         self._thread = threading.Thread(target=self._run, name="recorder", daemon=True)
         self._thread.start()
 
     # ---- producers (any thread) ------------------------------------------------------------
-    def _put(self, topic: str, t_ns: int, data: bytes) -> None:
+    def _put(self, topic: str, t_ns: int, data: bytes, log_ns: int | None = None) -> None:
+        """``t_ns``: host monotonic ns (publish_time); ``log_ns``: UTC ns on the device clock,
+        default ``t_ns`` mapped onto it."""
         if self.error is not None:
             return
         if len(self._queue) >= self._queue_size:
             self.stats.dropped += 1
         else:
-            self._queue.append((topic, t_ns, data))
+            if log_ns is None:
+                log_ns = self.log_time_ns(t_ns)
+            self._queue.append((topic, t_ns, log_ns, data))
+
+    def log_time_ns(self, host_ns: int) -> int:
+        """A host monotonic time as this recording's log time (UTC ns, device clock)."""
+        return round(host_ns * self.time_scale) + self._utc_offset_ns
+
+    def device_log_time_ns(self, device_t_s: float) -> int:
+        """A device time (a sample's ``t``, s) as this recording's log time."""
+        return round(device_t_s * 1e9) + self._utc_offset_ns
 
     def raw(self, device: str, t_ns: int, data: bytes) -> None:
         self._put(f"/raw/{device}", t_ns, bytes(data))
@@ -128,14 +128,21 @@ class Recorder:
     def can(self, t_ns: int, arbitration_id: int, data: bytes, is_extended: bool = False) -> None:
         self._put("/raw/can", t_ns, can_record(arbitration_id, data, is_extended))
 
-    def samples(self, t_ns: int, data: bytes) -> None:
-        self._put("/samples", t_ns, data)
+    def sample(self, t_ns: int, s: Sample, encoded: tuple[str, bytes] | None = None) -> None:
+        """One fusion input, logged at its own measurement time; ``encoded``: its
+        :func:`daemon.sample_codec.sample_json`, when the caller has it already."""
+        topic, data = encoded if encoded is not None else sample_json(s)
+        self._put(topic, t_ns, data, self.device_log_time_ns(s.t))
 
     def event(self, name: str, t_ns: int, payload: bytes) -> None:
         self._put(f"/{name}", t_ns, payload)
 
-    def pose(self, t_ns: int, payload: bytes) -> None:
-        self._put(f"{self.prefix}/pose", t_ns, payload)
+    def pose(self, t_ns: int, payload: bytes, log_ns: int | None = None) -> None:
+        self._put(f"{self.prefix}/pose", t_ns, payload, log_ns)
+
+    def message(self, topic: str, t_ns: int, payload: bytes, log_ns: int | None = None) -> None:
+        """Any other channel of :mod:`daemon.channels` (``/pose``, ``/odom``, ``/tf``, ...)."""
+        self._put(topic, t_ns, payload, log_ns)
 
     def status(self, t_ns: int, payload: bytes) -> None:
         self._put(f"{self.prefix}/status", t_ns, payload)
@@ -163,10 +170,10 @@ class Recorder:
             while True:
                 closing = self._closing.wait(self.write_period_s)
                 while items:
-                    topic, t_ns, data = items.popleft()
+                    topic, t_ns, log_ns, data = items.popleft()
                     if writer is None:
                         writer = self._open(len(self.paths))
-                    writer.add(topic, t_ns, t_ns + self._utc_offset_ns, data)
+                    writer.add(topic, t_ns, log_ns, data)
                     self.stats.messages += 1
                     if writer.size() >= self.max_file_bytes:
                         self.stats.bytes_written += writer.finish()
@@ -198,6 +205,7 @@ class Recorder:
         self.directory.mkdir(parents=True, exist_ok=True)
         path = self.directory / f"aided-ins-{self._stamp}-{index:03d}.mcap"
         meta = {**self.metadata, "utc_offset_ns": str(self._utc_offset_ns),
+                "log_time": "UTC ns on the device clock: device ns + utc_offset_ns",
                 "file_index": str(index)}
         # Chunks well below the rotation size, so files end close to it.
         chunk = max(4096, min(256 * 1024, self.max_file_bytes // 8))
@@ -220,24 +228,24 @@ class _File:
         self._prefix = prefix
         self._channels: dict[str, int] = {}
         self._seq: dict[str, int] = {}
-        self._json_schema = self._writer.register_schema(
-            "aided-ins/pose", "jsonschema", json.dumps(_POSE_SCHEMA).encode())
-        self._object_schema = self._writer.register_schema(
-            "aided-ins/object", "jsonschema", json.dumps(_OBJECT_SCHEMA).encode())
+        self._schemas: dict[tuple[str, str], int] = {}
 
     def _channel(self, topic: str) -> int:
         cid = self._channels.get(topic)
         if cid is None:
-            if topic.startswith("/raw/can"):
-                cid = self._writer.register_channel(topic, CAN_ENCODING, 0)
-            elif topic.startswith("/raw/"):
-                cid = self._writer.register_channel(topic, RAW_ENCODING, 0)
-            elif topic == "/samples":
-                cid = self._writer.register_channel(topic, SAMPLES_ENCODING, 0)
-            elif topic == f"{self._prefix}/pose":
-                cid = self._writer.register_channel(topic, "json", self._json_schema)
-            else:
-                cid = self._writer.register_channel(topic, "json", self._object_schema)
+            spec = spec_for(topic, self._prefix)
+            schema_id = 0
+            if spec.schema_encoding:
+                key = (spec.schema_name, spec.schema_encoding)
+                schema_id = self._schemas.get(key, 0)
+                if not schema_id:
+                    schema_id = self._writer.register_schema(spec.schema_name,
+                                                             spec.schema_encoding,
+                                                             spec.schema_data)
+                    self._schemas[key] = schema_id
+            meta = ({"format": _RAW_FORMAT[spec.message_encoding]}
+                    if spec.message_encoding in _RAW_FORMAT else {})
+            cid = self._writer.register_channel(topic, spec.message_encoding, schema_id, meta)
             self._channels[topic] = cid
             self._seq[topic] = 0
         return cid

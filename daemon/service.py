@@ -42,8 +42,8 @@ from daemon.config import Config
 from daemon.messages import SetPose
 from daemon.navcore import Sample, make_core
 from daemon.notify import Notifier
-from daemon.pose_json import encode_pose
-from daemon.sample_codec import encode_sample
+from daemon.pose_outputs import PoseOutputs
+from daemon.sample_codec import sample_json
 from daemon.thread_names import name_this_thread
 from daemon.timescale import TimeScale
 from fusion.measurements import Estimate, NavState, WheelSample, YawGyroSample
@@ -62,8 +62,10 @@ class Reader(Protocol):
     def close(self) -> None: ...
 
 
-def _utc_offset_s() -> float:
-    return time.time() - time.monotonic()
+def _utc_offset_s(time_scale: float = 1.0) -> float:
+    """UTC minus device time, s (device time is host time times the bench's time scale), so a
+    pose's ``t + offset`` is its UTC, on the bench a UTC that runs as fast as the drive."""
+    return time.time() - time.monotonic() * time_scale
 
 
 @dataclass(slots=True)
@@ -156,7 +158,9 @@ class Service:
         self._lock = threading.Lock()
         self._status_json = b"{}"
         self._seq = 0
-        self._utc_offset = _utc_offset_s()
+        self._utc_offset = _utc_offset_s(self.opts.time_scale.factor)
+        self.outputs = PoseOutputs.from_config(cfg)  # JSON, ROS 2, Foxglove forms of a pose
+        self.foxglove: Any = None
         self._last_imu_wall = -math.inf
         self._started = time.monotonic()
         self._ready_sent = False
@@ -176,6 +180,7 @@ class Service:
 
     # ---- life cycle ------------------------------------------------------------------------
     def start(self) -> None:
+        from daemon.zenoh_config import ros2_keys
         from daemon.zenoh_io import NavZenoh, open_configured
 
         sys.setswitchinterval(self.opts.switch_interval_s)
@@ -183,9 +188,15 @@ class Service:
         z = self.cfg.zenoh
         self._session = open_configured(z)
         self.zenoh = NavZenoh(self._session, z.prefix, self.status_bytes, self._set_pose.put,
-                              z.ros2_odometry_key)
+                              ros2_keys(z))
+        if self.cfg.foxglove.enabled:
+            from daemon.foxglove_live import FoxgloveLive
+
+            fc = self.cfg.foxglove
+            self.foxglove = FoxgloveLive(fc.host, fc.port, z.prefix)
         if self.cfg.recording.enabled:
             from daemon.mcap_replay import code_fingerprint
+            from daemon.pose_json import POSE_VERSION
             from daemon.recorder import Recorder
 
             rc = self.cfg.recording
@@ -193,8 +204,9 @@ class Service:
                                      rc.flush_interval_s,
                                      {"config": self.config_text, "format": "aided-ins 1",
                                       "time_scale": repr(self.opts.time_scale.factor),
+                                      "pose_version": str(POSE_VERSION),
                                       "fusion_sha1": code_fingerprint()},
-                                     prefix=z.prefix)
+                                     prefix=z.prefix, time_scale=self.opts.time_scale.factor)
         rec = self.recorder
         raw_sink = (lambda name, t, data: rec.raw(name, round(t * 1e9), data)) if rec else None
         can_sink = ((lambda t, aid, data: rec.can(round(t * 1e9), aid, data))
@@ -247,6 +259,8 @@ class Service:
                 reader.close()
             except Exception as exc:
                 log.debug("close reader: %s", exc)
+        if self.foxglove is not None:
+            self.foxglove.close()
         if self.zenoh is not None:
             self.zenoh.close()
         if self._session is not None:
@@ -305,7 +319,7 @@ class Service:
                 if now - last_clock >= 1.0:
                     # UTC offset refreshed once a second and recorded, so replay uses the same.
                     last_clock = now
-                    self._utc_offset = _utc_offset_s()
+                    self._utc_offset = _utc_offset_s(self.opts.time_scale.factor)
                     if self.recorder is not None:
                         self.recorder.event("clock", time.monotonic_ns(), json.dumps(
                             {"utc_offset_s": self._utc_offset}).encode())
@@ -342,9 +356,14 @@ class Service:
             self._last_imu_wall = time.monotonic()
         if not self.opts.time_scale.real_time:
             samples = self._to_device_time(name, samples)
+        live = self.foxglove
         for s in samples:
-            if rec is not None:
-                rec.samples(t_ns, encode_sample(s))
+            if rec is not None or live is not None:
+                encoded = sample_json(s)
+                if rec is not None:
+                    rec.sample(t_ns, s, encoded)
+                if live is not None:
+                    live.log(encoded[0], round((s.t + self._utc_offset) * 1e9), encoded[1])
             for est in self.core.push(s):
                 self._publish(est)
 
@@ -363,15 +382,24 @@ class Service:
         return [replace(s, t=t(s.t)) for s in samples]
 
     def _publish(self, est: Estimate) -> None:
-        payload = encode_pose(est, self._seq, self._utc_offset)
+        rec, live = self.recorder, self.foxglove
+        forms = self.outputs.make(est, self._seq, self._utc_offset, self.core.corrections,
+                                  foxglove=rec is not None or live is not None)
         self._seq += 1
-        self.zenoh.publish_pose(payload)
-        if self.cfg.zenoh.ros2_odometry_key:
-            from daemon.ros2_cdr import odometry_cdr
+        self.zenoh.publish_pose(forms.json)
+        self.zenoh.publish_ros2(forms.odometry, forms.tf)
+        if rec is None and live is None:
+            return
+        from daemon.channels import ODOMETRY
 
-            self.zenoh.publish_odometry(odometry_cdr(est, est.t + self._utc_offset))
-        if self.recorder is not None:
-            self.recorder.pose(time.monotonic_ns(), payload)
+        t_ns, log_ns = time.monotonic_ns(), forms.stamp_ns
+        messages = [(f"{self.cfg.zenoh.prefix.rstrip('/')}/pose", forms.json),
+                    (ODOMETRY, forms.odometry), *forms.foxglove]
+        for topic, data in messages:
+            if rec is not None:
+                rec.message(topic, t_ns, data, log_ns)
+            if live is not None:
+                live.log(topic, log_ns, data)
 
     def _judge(self, now: float) -> None:
         """State, READY=1 and the watchdog, from the fusion thread only."""
@@ -410,6 +438,11 @@ class Service:
                 self.zenoh.publish_status(payload)
                 if self.recorder is not None:
                     self.recorder.status(time.monotonic_ns(), payload)
+                if self.foxglove is not None:
+                    now_utc = (time.monotonic() * self.opts.time_scale.factor
+                               + self._utc_offset)  # on the device clock, as the poses
+                    self.foxglove.log(f"{self.cfg.zenoh.prefix.rstrip('/')}/status",
+                                      round(now_utc * 1e9), payload)
                 self.notifier.status(self.status_words())
             except Exception:
                 log.exception("status failed")

@@ -10,12 +10,20 @@ zenoh configuration entries (JSON values by zenoh path); nothing here opens a se
 
 from __future__ import annotations
 
+import re
 import ssl
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from daemon.config import ZenohAccess, ZenohAuth, ZenohSection, ZenohTls, read_small_file
+from daemon.config import (
+    ZenohAccess,
+    ZenohAuth,
+    ZenohRos2,
+    ZenohSection,
+    ZenohTls,
+    read_small_file,
+)
 from daemon.schema import SchemaError
 from daemon.textfile import TextFileError, decode
 from daemon.zenoh_names import TLS_PROTOCOLS, Endpoint, check_key, parse_endpoint
@@ -35,20 +43,66 @@ def _endpoints(z: ZenohSection) -> tuple[list[Endpoint], list[Endpoint]]:
     return out["listen"], out["connect"]
 
 
+_ROS_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def ros2_key(r: ZenohRos2, topic: str) -> str:
+    """The zenoh key zenoh-bridge-ros2dds uses for a ROS 2 topic: the name without its leading
+    slash, under the bridge's namespace."""
+    parts = [p for p in (*r.namespace.split("/"), *topic.split("/")) if p]
+    return "/".join(parts)
+
+
+def ros2_keys(z: ZenohSection) -> list[str]:
+    """The keys the daemon publishes ROS 2 messages on (none when [zenoh.ros2] is off)."""
+    r = z.ros2
+    return [ros2_key(r, r.odom_topic), ros2_key(r, r.tf_topic)] if r.enabled else []
+
+
+def _check_ros_name(key: str, name: str, *, absolute: bool) -> None:
+    """A ROS 2 name: tokens of letters, digits and underscores (not starting with a digit)."""
+    body = name[1:] if absolute else name.strip("/")
+    if absolute and not name.startswith("/"):
+        raise SchemaError(key, f"{name!r} must be an absolute ROS topic name (start with /)")
+    if name.endswith("/") or not all(_ROS_NAME.fullmatch(t) for t in body.split("/")):
+        raise SchemaError(key, f"{name!r} is not a ROS 2 name (tokens of letters, digits and "
+                          "_ separated by /, none starting with a digit)")
+
+
+def _check_ros2(z: ZenohSection) -> None:
+    r = z.ros2
+    if r.namespace:
+        _check_ros_name("zenoh.ros2.namespace", r.namespace, absolute=False)
+    for name in ("odom_topic", "tf_topic"):
+        _check_ros_name(f"zenoh.ros2.{name}", getattr(r, name), absolute=True)
+    frames = [r.map_frame, r.odom_frame, r.base_frame, r.imu_frame]
+    for name, value in zip(("map_frame", "odom_frame", "base_frame", "imu_frame"), frames,
+                           strict=True):
+        _check_ros_name(f"zenoh.ros2.{name}", value, absolute=False)
+    if len(set(frames)) != len(frames):
+        raise SchemaError("zenoh.ros2", f"the frame names must differ, got {frames}")
+    if not r.enabled:
+        return
+    own = [f"{z.prefix}/{k}" for k in (POSE, STATUS, ALIVE, SET_POSE)]
+    keys = ros2_keys(z)
+    for name, key in zip(("odom_topic", "tf_topic"), keys, strict=True):
+        try:
+            check_key(key)
+        except ValueError as exc:
+            raise SchemaError(f"zenoh.ros2.{name}", str(exc)) from None
+        if key in own:
+            raise SchemaError(f"zenoh.ros2.{name}", f"its key {key!r} is one of the daemon's "
+                              "own keys")
+    if keys[0] == keys[1]:
+        raise SchemaError("zenoh.ros2.tf_topic", "must differ from odom_topic")
+
+
 def _check_keys(z: ZenohSection) -> None:
     try:
         check_key(z.prefix)
     except ValueError as exc:
         raise SchemaError("zenoh.prefix", str(exc)) from None
-    if z.ros2_odometry_key:
-        try:
-            check_key(z.ros2_odometry_key)
-        except ValueError as exc:
-            raise SchemaError("zenoh.ros2_odometry_key", str(exc)) from None
-        own = [f"{z.prefix}/{k}" for k in (POSE, STATUS, ALIVE, SET_POSE)]
-        if z.ros2_odometry_key in own:
-            raise SchemaError("zenoh.ros2_odometry_key",
-                              f"{z.ros2_odometry_key!r} is one of the daemon's own keys")
+    _check_ros2(z)
 
 
 def _check_tls(tls: ZenohTls, listen: list[Endpoint], connect: list[Endpoint]) -> None:
@@ -191,7 +245,8 @@ def check_zenoh_files(z: ZenohSection) -> None:
             raise SchemaError(key, f"{path}: no user:password line (nobody could connect)")
 
 
-def access_control(prefix: str, odometry_key: str, access: ZenohAccess) -> dict[str, Any]:
+def access_control(prefix: str, ros2_keys: Sequence[str], access: ZenohAccess
+                   ) -> dict[str, Any]:
     """Zenoh access-control rules for the daemon's keys (zenoh's ``access_control`` section).
 
     Deny by default; allow the daemon's own publications, everyone's reading, and ``set_pose``
@@ -201,7 +256,7 @@ def access_control(prefix: str, odometry_key: str, access: ZenohAccess) -> dict[
     def k(name: str) -> str:
         return f"{prefix}/{name}"
 
-    published = [k(POSE), k(STATUS)] + ([odometry_key] if odometry_key else [])
+    published = [k(POSE), k(STATUS), *ros2_keys]
     rules: list[dict[str, Any]] = [
         {"id": "daemon-publishes", "permission": "allow", "flows": ["egress"],
          "messages": ["put"], "key_exprs": published},
@@ -271,5 +326,5 @@ def session_settings(z: ZenohSection, *, with_access: bool = True) -> Mapping[st
     if usrpwd:
         out["transport/auth/usrpwd"] = usrpwd
     if with_access and z.access.enabled:
-        out["access_control"] = access_control(z.prefix, z.ros2_odometry_key, z.access)
+        out["access_control"] = access_control(z.prefix, ros2_keys(z), z.access)
     return out

@@ -10,7 +10,8 @@ configured prefix (default ``truck/nav``):
 - ``<prefix>/alive``: liveliness token, present while the daemon runs
 - ``<prefix>/set_pose``: JSON ``{"lat_deg", "lon_deg", "height_m", "heading_deg"}`` (each key
   optional, at least one) sets the initial or a corrected pose
-- optionally the pose as ROS 2 ``nav_msgs/Odometry`` CDR on a configured key
+- optionally (``[zenoh.ros2]``) the pose as ROS 2 ``nav_msgs/msg/Odometry`` and the frames as
+  ``tf2_msgs/msg/TFMessage``, CDR, on the keys zenoh-bridge-ros2dds uses (``odom``, ``tf``)
 
 Zenoh runs its own threads; the callbacks here only copy data into the daemon's queue, and
 ``set_pose`` goes through :class:`daemon.messages.SetPoseInbox` first (counted, parsed within a
@@ -79,7 +80,7 @@ class NavZenoh:
     def __init__(self, session: zenoh.Session, prefix: str,
                  status_json: Callable[[], bytes],
                  on_set_pose: Callable[[SetPose], None],
-                 ros2_odometry_key: str = "") -> None:
+                 ros2_keys: Sequence[str] = ()) -> None:
         self.session = session
         self.prefix = prefix.rstrip("/")
         self._status_json = status_json
@@ -91,10 +92,11 @@ class NavZenoh:
             congestion_control=zenoh.CongestionControl.DROP, express=True)
         self._status = session.declare_publisher(
             f"{self.prefix}/status", encoding=zenoh.Encoding(JSON))
-        self._odom = (session.declare_publisher(
-            ros2_odometry_key, encoding=zenoh.Encoding(CDR),
+        # ROS 2 (zenoh-bridge-ros2dds): odometry and tf, in that order, when configured.
+        self._ros2 = [session.declare_publisher(
+            key, encoding=zenoh.Encoding(CDR),
             congestion_control=zenoh.CongestionControl.DROP, express=True)
-            if ros2_odometry_key else None)
+            for key in ros2_keys]
         self._token = session.liveliness().declare_token(f"{self.prefix}/alive")
         self._queryable = session.declare_queryable(f"{self.prefix}/status", self._on_query)
         self._set_pose_sub = session.declare_subscriber(f"{self.prefix}/set_pose",
@@ -103,9 +105,10 @@ class NavZenoh:
     def publish_pose(self, payload: bytes) -> None:
         self._pose.put(payload)
 
-    def publish_odometry(self, payload: bytes) -> None:
-        if self._odom is not None:
-            self._odom.put(payload)
+    def publish_ros2(self, odometry: bytes, tf: bytes) -> None:
+        if self._ros2:
+            self._ros2[0].put(odometry)
+            self._ros2[1].put(tf)
 
     def publish_status(self, payload: bytes) -> None:
         self._status.put(payload)
@@ -141,8 +144,9 @@ class NavZenoh:
             log.warning("%s", line)
 
     def close(self) -> None:
-        for entity in (self._set_pose_sub, self._queryable, self._token, self._pose,
-                       self._status, self._odom):
+        entities: list[Any] = [self._set_pose_sub, self._queryable, self._token, self._pose,
+                               self._status, *self._ros2]
+        for entity in entities:
             if entity is not None:
                 try:
                     entity.undeclare()

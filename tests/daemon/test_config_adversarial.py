@@ -90,12 +90,20 @@ CASES: list[tuple[str, Case, str]] = [
     ("prefix-dsl-wildcard", _toml("[zenoh]\nprefix = 'truck/n$*'\n"), "zenoh.prefix"),
     ("prefix-nul", _toml("[zenoh]\nprefix = \"truck/nav\\u0000x\"\n"), "zenoh.prefix"),
     ("prefix-admin-space", _toml("[zenoh]\nprefix = '@/nav'\n"), "zenoh.prefix"),
-    ("ros2-key-wildcard", _toml("[zenoh]\nros2_odometry_key = 'rt/*'\n"),
+    ("ros2-key-removed", _toml("[zenoh]\nros2_odometry_key = 'rt/odom'\n"),
      "zenoh.ros2_odometry_key"),
-    ("ros2-key-slash", _toml("[zenoh]\nros2_odometry_key = '/rt/odom'\n"),
-     "zenoh.ros2_odometry_key"),
-    ("ros2-key-is-pose", _toml("[zenoh]\nros2_odometry_key = 'truck/nav/pose'\n"),
-     "zenoh.ros2_odometry_key"),
+    ("ros2-topic-wildcard", _toml("[zenoh.ros2]\nenabled = true\nodom_topic = '/o*'\n"),
+     "zenoh.ros2.odom_topic"),
+    ("ros2-topic-relative", _toml("[zenoh.ros2]\nodom_topic = 'odom'\n"),
+     "zenoh.ros2.odom_topic"),
+    ("ros2-key-is-pose", _toml("[zenoh]\nprefix = 'a'\n[zenoh.ros2]\nenabled = true\n"
+                                "odom_topic = '/a/pose'\n"), "zenoh.ros2.odom_topic"),
+    ("ros2-same-topics", _toml("[zenoh.ros2]\nenabled = true\ntf_topic = '/odom'\n"),
+     "zenoh.ros2.tf_topic"),
+    ("ros2-same-frames", _toml("[zenoh.ros2]\nodom_frame = 'map'\n"), "zenoh.ros2"),
+    ("foxglove-any-address", _toml("[foxglove]\nenabled = true\nhost = '0.0.0.0'\n"),
+     "foxglove.host"),
+    ("foxglove-host-name", _toml("[foxglove]\nhost = 'example.com'\n"), "foxglove.host"),
     ("scouting-any-address", _toml("[zenoh]\nlisten = ['tcp/0.0.0.0:7447']\n"
                                    "multicast_scouting = true\n"), "zenoh.multicast_interface"),
     ("access-in-client-mode", _toml("[zenoh]\nmode = 'client'\n"
@@ -199,7 +207,7 @@ def test_the_cases_cover_every_class() -> None:
     ids = {c[0] for c in CASES}
     for wanted in ("non-utf8", "utf16", "dev-zero", "huge-file", "endpoint-shape",
                    "prefix-empty-chunk", "prefix-leading-slash", "prefix-dollar",
-                   "prefix-wildcard", "prefix-nul", "ros2-key-wildcard",
+                   "prefix-wildcard", "prefix-nul", "ros2-topic-wildcard",
                    "tls-without-certificates", "dbc-missing", "dbc-unparseable",
                    "dbc-no-message", "dbc-no-signal", "can-interface", "imu-rate-absurd",
                    "frame-len-huge", "counter-bits-removed"):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import time
@@ -15,7 +16,7 @@ from mcap.reader import make_reader
 
 from daemon.mcap_read import read_recording
 from daemon.recorder import Recorder, parse_can_record
-from daemon.sample_codec import decode_sample, encode_sample
+from daemon.sample_codec import decode_sample, decode_sample_json, encode_sample, sample_json
 from fusion.measurements import ImuSample, WheelSample, YawGyroSample
 
 
@@ -23,7 +24,7 @@ def test_records_read_back_in_order_with_times(tmp_path: Path) -> None:
     rec = Recorder(tmp_path, 50_000_000, 0.2, {"config": "version = 1\n"}, prefix="truck/nav")
     rec.raw("dmars", 1_000, b"\x7e\x00\x01")
     rec.can(2_000, 0x1A0, b"\x01\x02\x03", False)
-    rec.samples(3_000, encode_sample(YawGyroSample(0.5, 0.01, True)))
+    rec.sample(3_000, YawGyroSample(0.5, 0.01, True))
     rec.pose(4_000, b'{"seq":0}')
     rec.status(5_000, b'{"state":"navigating"}')
     rec.close()
@@ -32,13 +33,16 @@ def test_records_read_back_in_order_with_times(tmp_path: Path) -> None:
     assert back.complete
     assert back.metadata["config"] == "version = 1\n"
     assert [m.topic for m in back.messages] == [
-        "/raw/dmars", "/raw/can", "/samples", "truck/nav/pose", "truck/nav/status"]
+        "/raw/dmars", "/raw/can", "/samples/yaw_gyro", "truck/nav/pose", "truck/nav/status"]
     assert [m.t_mono_ns for m in back.messages] == [1_000, 2_000, 3_000, 4_000, 5_000]
     offset = int(back.metadata["utc_offset_ns"])
     assert back.messages[0].t_utc_ns == 1_000 + offset
+    # A sample is logged at its own measurement time (device clock), not at its receipt.
+    assert back.messages[2].t_utc_ns == 500_000_000 + offset
     assert abs(offset - (time.time_ns() - time.monotonic_ns())) < 5e9
     assert parse_can_record(back.messages[1].data) == (0x1A0, b"\x01\x02\x03", False)
-    assert decode_sample(back.messages[2].data) == YawGyroSample(0.5, 0.01, True)
+    assert decode_sample_json(back.messages[2].topic, back.messages[2].data) == YawGyroSample(
+        0.5, 0.01, True)
     # A standard MCAP reader (what Foxglove-like tools use) opens it too, with the JSON schema.
     with rec.paths[0].open("rb") as f:
         reader = make_reader(f)
@@ -135,8 +139,14 @@ finite = st.floats(allow_nan=False, allow_infinity=False)
 ))
 def test_sample_records_are_exact(sample: ImuSample | YawGyroSample | WheelSample) -> None:
     assert decode_sample(encode_sample(sample)) == sample
+    assert decode_sample_json(*sample_json(sample)) == sample
 
 
 def test_sample_nan_survives() -> None:
     back = decode_sample(encode_sample(YawGyroSample(1.0, math.nan, False)))
     assert isinstance(back, YawGyroSample) and math.isnan(back.rate_rad_s) and not back.valid
+    topic, data = sample_json(ImuSample(1.0, math.nan, math.inf, -math.inf, 0.0, 0.0, 0.0))
+    json.loads(data, parse_constant=lambda c: pytest.fail(f"not JSON: {c}"))  # strict JSON
+    imu = decode_sample_json(topic, data)
+    assert isinstance(imu, ImuSample) and math.isnan(imu.ax)
+    assert (imu.ay, imu.az) == (math.inf, -math.inf)

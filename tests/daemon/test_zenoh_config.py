@@ -30,7 +30,7 @@ def test_settings_are_accepted_by_zenoh() -> None:
 
 
 def test_access_rules_follow_the_prefix_and_keep_pose_to_the_daemon() -> None:
-    acl = access_control("fleet/t7", "rt/odom",
+    acl = access_control("fleet/t7", ["odom", "tf"],
                          ZenohAccess(enabled=True, set_pose_cert_common_names=["ops"],
                                      set_pose_usernames=["op2"]))
     assert acl["default_permission"] == "deny"
@@ -44,9 +44,9 @@ def test_access_rules_follow_the_prefix_and_keep_pose_to_the_daemon() -> None:
         {"id": "set-pose-certificates", "cert_common_names": ["ops"]},
         {"id": "set-pose-users", "usernames": ["op2"]}]
     egress_puts = [r for r in acl["rules"] if "put" in r["messages"] and "egress" in r["flows"]]
-    assert egress_puts[0]["key_exprs"] == ["fleet/t7/pose", "fleet/t7/status", "rt/odom"]
+    assert egress_puts[0]["key_exprs"] == ["fleet/t7/pose", "fleet/t7/status", "odom", "tf"]
 
 
 def test_no_listed_subject_means_nobody_sets_the_pose() -> None:
-    acl = access_control("truck/nav", "", ZenohAccess(enabled=True))
+    acl = access_control("truck/nav", [], ZenohAccess(enabled=True))
     assert not any("put" in r["messages"] and "ingress" in r["flows"] for r in acl["rules"])

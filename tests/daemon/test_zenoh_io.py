@@ -79,7 +79,7 @@ def test_odometry_cdr_layout_and_frames() -> None:
     est = Estimate(**{**{f: getattr(est, f) for f in est.__slots__},  # type: ignore[attr-defined]
                       "qw": 1.0, "qx": 0.0, "qy": 0.0, "qz": 0.0, "vn": 2.0, "ve": 0.0,
                       "vd": 0.0})
-    buf = odometry_cdr(est, 1_700_000_000.25, "odom", "base_link")
+    buf = odometry_cdr(est, 1_700_000_000.25)  # default frames: odom -> base_link
     assert buf[:4] == b"\x00\x01\x00\x00"
     body = buf[4:]
     sec, nsec = struct.unpack_from("<iI", body, 0)
@@ -96,7 +96,8 @@ def test_odometry_cdr_layout_and_frames() -> None:
     assert qx == pytest.approx(0.0, abs=1e-15) and qy == pytest.approx(0.0, abs=1e-15)
     cov = struct.unpack_from("<36d", body, pos + 56)
     assert cov[0] == pytest.approx(0.4**2) and cov[7] == pytest.approx(0.3**2)
-    assert cov[35] == pytest.approx(3e-3**2) and cov[1] == 0.0
+    # Yaw about up; roll and pitch add a little to it (their axes are not level).
+    assert cov[35] == pytest.approx(3e-3**2, rel=1e-3) and cov[1] == 0.0
     tw = struct.unpack_from("<6d", body, pos + 56 + 288)
     assert tw[0] == pytest.approx(2.0) and tw[1] == pytest.approx(0.0, abs=1e-12)
     assert len(body) == pos + 56 + 288 + 48 + 288
@@ -130,7 +131,7 @@ class _Daemon:
     def __init__(self, session: object) -> None:
         self.set_poses: list[SetPose] = []
         self.nav = NavZenoh(session, "test/nav", lambda: b'{"state":"navigating"}',  # type: ignore[arg-type]
-                            self.set_poses.append, ros2_odometry_key="test/odom")
+                            self.set_poses.append, ros2_keys=["test/odom", "test/tf"])
 
 
 @pytest.fixture
@@ -175,7 +176,7 @@ def _exercise(daemon: _Daemon, consumer: object) -> None:
     assert _wait(all_arrived), "no status arrived"
     for p in payloads:
         daemon.nav.publish_pose(p)
-        daemon.nav.publish_odometry(odometry_cdr(est, 0.0))
+        daemon.nav.publish_ros2(odometry_cdr(est, 0.0), b"tf")
         time.sleep(0.005)  # at most the IMU rate, as the daemon publishes
     # Poses are published with congestion control DROP (a late pose is useless), so a loaded
     # machine may lose one or two even at this rate; what arrives is intact and in order.

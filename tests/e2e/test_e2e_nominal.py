@@ -71,8 +71,8 @@ def test_nominal_run_rate_truth_recording_replay(make_bench: Callable[..., Bench
     rec = read_recording(files[0])
     assert rec.complete
     topics = {m.topic for m in rec.messages}
-    assert {"/raw/imu", "/raw/yaw_gyro", "/raw/can", "/samples", "truck/nav/pose",
-            "truck/nav/status"} <= topics
+    assert {"/raw/imu", "/raw/yaw_gyro", "/raw/can", "/samples/imu", "/samples/yaw_gyro",
+            "/samples/wheels", "truck/nav/pose", "truck/nav/status"} <= topics
     recorded_poses = [m.data for m in rec.messages if m.topic == "truck/nav/pose"]
     received = {r.payload for r in bench.poses}
     assert received <= set(recorded_poses)  # everything subscribers got is on disk

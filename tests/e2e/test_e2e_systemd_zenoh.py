@@ -84,8 +84,9 @@ def test_notify_ready_watchdog_stall_stopping(make_bench: Callable[..., Bench],
 
 
 def test_client_mode_through_a_router(make_bench: Callable[..., Bench]) -> None:
-    bench = make_bench(alignment_s=ALIGN_S, zenoh_mode="client", ros2_odometry_key="rt/odom")
-    odom = bench.collect("rt/odom")
+    bench = make_bench(alignment_s=ALIGN_S, zenoh_mode="client",
+                       config_tables={"zenoh": {"ros2": {"enabled": True}}})
+    odom = bench.collect("odom")  # zenoh-bridge-ros2dds's key of the ROS topic /odom
     # The bench's own subscriber only knows the router; the daemon is a client of it.
     assert "connect" in bench.config_dict()["zenoh"]
     assert "listen" not in bench.config_dict()["zenoh"]

@@ -1,0 +1,113 @@
+"""Every form of one published pose, made once: the JSON for zenoh, the ROS 2 CDR for
+zenoh-bridge-ros2dds, and the Foxglove messages for the recording and the live view.
+
+The frames (``map`` -> ``odom`` -> ``base_link`` -> ``imu_link``) come from
+:class:`daemon.ros_frames.FrameKeeper`, fed with the announced-correction count, so ``odom``
+stays continuous across a ``set_pose`` or a filter reset. Every message of one pose carries the
+same stamp: the pose's time on the UTC clock the daemon publishes (``t_mono + utc_offset``),
+which is also the recording's log time of the pose.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+from daemon.channels import FRAMES, LOCATION, POSE_IN_FRAME
+from daemon.pose_json import PoseFrame, encode_pose
+from daemon.ros2_cdr import odometry_cdr, tf_message_cdr
+from daemon.ros_frames import FrameKeeper, FrameNames, Transform, imu_mounting, map_from_base
+from fusion.measurements import Estimate
+
+if TYPE_CHECKING:
+    from daemon.config import Config
+
+
+@dataclass(slots=True)
+class PoseForms:
+    json: bytes  # <prefix>/pose
+    odometry: bytes  # nav_msgs/msg/Odometry, CDR
+    tf: bytes  # tf2_msgs/msg/TFMessage, CDR: map -> odom, odom -> base_link
+    stamp_ns: int  # UTC ns of the pose
+    foxglove: list[tuple[str, bytes]] = field(default_factory=list)  # (topic, protobuf)
+
+
+@dataclass(slots=True)
+class PoseOutputs:
+    frame: PoseFrame
+    names: FrameNames
+    imu: Transform  # base_link <- imu_link
+    keeper: FrameKeeper = field(default_factory=FrameKeeper)
+    mounting_period_s: float = 1.0  # the static imu_link transform, this often (pose time)
+    _next_mounting_t: float = -math.inf
+
+    @classmethod
+    def from_config(cls, cfg: Config) -> PoseOutputs:
+        p, r = cfg.initial_pose, cfg.zenoh.ros2
+        return cls(PoseFrame(p.latitude_deg, p.longitude_deg, p.height_m),
+                   FrameNames(r.map_frame, r.odom_frame, r.base_frame, r.imu_frame),
+                   imu_mounting(*cfg.devices.imu.mounting_rpy_deg))
+
+    def make(self, est: Estimate, seq: int, utc_offset_s: float, corrections: int,
+             foxglove: bool = True) -> PoseForms:
+        stamp_s = est.t + utc_offset_s
+        odom_from_base = self.keeper.update(est, corrections)
+        map_from_odom = self.keeper.map_from_odom
+        n = self.names
+        forms = PoseForms(
+            json=encode_pose(est, seq, utc_offset_s, self.frame),
+            odometry=odometry_cdr(est, stamp_s, odom_from_base, map_from_odom, n),
+            tf=tf_message_cdr(stamp_s, [(n.map, n.odom, map_from_odom),
+                                        (n.odom, n.base, odom_from_base)]),
+            stamp_ns=round(stamp_s * 1e9))
+        if foxglove:
+            forms.foxglove = self._foxglove(est, forms.stamp_ns, odom_from_base, map_from_odom)
+        return forms
+
+    def _foxglove(self, est: Estimate, stamp_ns: int, odom_from_base: Transform,
+                  map_from_odom: Transform) -> list[tuple[str, bytes]]:
+        from foxglove.messages import (
+            FrameTransform,
+            LocationFix,
+            LocationFixPositionCovarianceType,
+            Pose,
+            PoseInFrame,
+            Quaternion,
+            Timestamp,
+            Vector3,
+        )
+
+        ts = Timestamp(stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000)
+        n = self.names
+
+        def transform(parent: str, child: str, t: Transform) -> bytes:
+            return FrameTransform(
+                timestamp=ts, parent_frame_id=parent, child_frame_id=child,
+                translation=Vector3(x=t.tx, y=t.ty, z=t.tz),
+                rotation=Quaternion(x=t.qx, y=t.qy, z=t.qz, w=t.qw)).encode()
+
+        pose = map_from_base(est)
+        out = [
+            (POSE_IN_FRAME, PoseInFrame(
+                timestamp=ts, frame_id=n.map,
+                pose=Pose(position=Vector3(x=pose.tx, y=pose.ty, z=pose.tz),
+                          orientation=Quaternion(x=pose.qx, y=pose.qy, z=pose.qz,
+                                                 w=pose.qw))).encode()),
+            (LOCATION, LocationFix(
+                timestamp=ts, frame_id=n.base,
+                latitude=math.degrees(est.latitude_rad),
+                longitude=math.degrees(est.longitude_rad), altitude=est.height_m,
+                # East, North, Up, row-major, m² (the estimate's sigmas are per axis).
+                position_covariance=[est.std_east_m ** 2, 0.0, 0.0, 0.0, est.std_north_m ** 2,
+                                     0.0, 0.0, 0.0, est.std_down_m ** 2],
+                position_covariance_type=LocationFixPositionCovarianceType.DiagonalKnown,
+                heading=est.yaw_rad % (2.0 * math.pi),
+                velocity=Vector3(x=est.ve, y=est.vn, z=-est.vd)).encode()),
+            (FRAMES, transform(n.map, n.odom, map_from_odom)),
+            (FRAMES, transform(n.odom, n.base, odom_from_base)),
+        ]
+        if est.t >= self._next_mounting_t:
+            self._next_mounting_t = est.t + self.mounting_period_s
+            out.append((FRAMES, transform(n.base, n.imu, self.imu)))
+        return out
