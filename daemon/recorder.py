@@ -78,7 +78,8 @@ class Recorder:
                  metadata: dict[str, str] | None = None, prefix: str = "truck/nav",
                  queue_size: int = 100_000,
                  opener: Callable[[Path], BinaryIO] | None = None,
-                 write_period_s: float = 0.1, time_scale: float = 1.0) -> None:
+                 write_period_s: float = 0.1, time_scale: float = 1.0,
+                 utc_offset_ns: int | None = None) -> None:
         self.directory = Path(directory)
         self.max_file_bytes = max_file_bytes
         self.flush_interval_s = flush_interval_s
@@ -94,9 +95,11 @@ class Recorder:
         self._queue_size = queue_size
         self._closing = threading.Event()
         # One offset per recording: log_time stays monotonic, and readable as UTC; host times
-        # are mapped onto the device clock (time_scale: the bench's, 1 on a truck).
+        # are mapped onto the device clock (time_scale: the bench's, 1 on a truck). The service
+        # gives its own (UTC minus device ns), so poses and records share one clock.
         self.time_scale = time_scale
-        self._utc_offset_ns = time.time_ns() - round(time.monotonic_ns() * time_scale)
+        self._utc_offset_ns = (utc_offset_ns if utc_offset_ns is not None
+                               else time.time_ns() - round(time.monotonic_ns() * time_scale))
         self._stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
         self._thread = threading.Thread(target=self._run, name="recorder", daemon=True)
         self._thread.start()

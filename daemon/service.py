@@ -62,10 +62,12 @@ class Reader(Protocol):
     def close(self) -> None: ...
 
 
-def _utc_offset_s(time_scale: float = 1.0) -> float:
-    """UTC minus device time, s (device time is host time times the bench's time scale), so a
-    pose's ``t + offset`` is its UTC, on the bench a UTC that runs as fast as the drive."""
-    return time.time() - time.monotonic() * time_scale
+def _utc_offset_s(time_scale: float = 1.0, origin_s: float = 0.0) -> float:
+    """UTC minus device time, s, so that a pose's ``t + offset`` is its UTC. Device time is
+    host monotonic time times the bench's time scale; on the bench this "UTC" starts at the
+    wall clock's at ``origin_s`` (host monotonic) and runs as fast as the drive. The wall
+    clock's own steps and slews (NTP) are followed in both cases."""
+    return time.time() - time.monotonic() + origin_s * (1.0 - time_scale)
 
 
 @dataclass(slots=True)
@@ -158,7 +160,8 @@ class Service:
         self._lock = threading.Lock()
         self._status_json = b"{}"
         self._seq = 0
-        self._utc_offset = _utc_offset_s(self.opts.time_scale.factor)
+        self._clock_origin = time.monotonic()
+        self._utc_offset = _utc_offset_s(self.opts.time_scale.factor, self._clock_origin)
         self.outputs = PoseOutputs.from_config(cfg)  # JSON, ROS 2, Foxglove forms of a pose
         self.foxglove: Any = None
         self._last_imu_wall = -math.inf
@@ -206,7 +209,8 @@ class Service:
                                       "time_scale": repr(self.opts.time_scale.factor),
                                       "pose_version": str(POSE_VERSION),
                                       "fusion_sha1": code_fingerprint()},
-                                     prefix=z.prefix, time_scale=self.opts.time_scale.factor)
+                                     prefix=z.prefix, time_scale=self.opts.time_scale.factor,
+                                     utc_offset_ns=round(self._utc_offset * 1e9))
         rec = self.recorder
         raw_sink = (lambda name, t, data: rec.raw(name, round(t * 1e9), data)) if rec else None
         can_sink = ((lambda t, aid, data: rec.can(round(t * 1e9), aid, data))
@@ -319,7 +323,8 @@ class Service:
                 if now - last_clock >= 1.0:
                     # UTC offset refreshed once a second and recorded, so replay uses the same.
                     last_clock = now
-                    self._utc_offset = _utc_offset_s(self.opts.time_scale.factor)
+                    self._utc_offset = _utc_offset_s(self.opts.time_scale.factor,
+                                                     self._clock_origin)
                     if self.recorder is not None:
                         self.recorder.event("clock", time.monotonic_ns(), json.dumps(
                             {"utc_offset_s": self._utc_offset}).encode())
