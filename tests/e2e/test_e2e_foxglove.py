@@ -112,7 +112,7 @@ def test_live_view_recording_and_timeline(make_bench: Callable[..., Bench]) -> N
                 jsonschema.Draft202012Validator.check_schema(schema)
                 validators[c.topic] = jsonschema.Draft202012Validator(schema)
         assert set(validators) >= {f"{PREFIX}/pose", "/samples/imu", "/samples/wheels"}
-        for schema, channel, message in reader.iter_messages():
+        for _schema, channel, message in reader.iter_messages():
             log_times.setdefault(channel.topic, []).append(message.log_time)
             publish_times.setdefault(channel.topic, []).append(message.publish_time)
             if channel.topic in validators:
@@ -133,7 +133,7 @@ def test_live_view_recording_and_timeline(make_bench: Callable[..., Bench]) -> N
     fix = decoded["/location"][-1]
     last = decoded[f"{PREFIX}/pose"][-1]
     assert fix.latitude == pytest.approx(last["lat_deg"], abs=1e-12)
-    assert list(fix.position_covariance)[0] == pytest.approx(last["std"]["ned_m"][1] ** 2)
+    assert fix.position_covariance[0] == pytest.approx(last["std"]["ned_m"][1] ** 2)
     pairs = {(t.parent_frame_id, t.child_frame_id) for t in decoded["/tf"]}
     assert pairs == {("map", "odom"), ("odom", "base_link"), ("base_link", "imu_link")}
     assert decoded["/pose"][-1].frame_id == "map"
