@@ -50,17 +50,20 @@ class PoseOutputs:
                    imu_mounting(*cfg.devices.imu.mounting_rpy_deg))
 
     def make(self, est: Estimate, seq: int, utc_offset_s: float, corrections: int,
-             foxglove: bool = True) -> PoseForms:
+             foxglove: bool = True, ros: bool = True) -> PoseForms:
+        """The forms of one pose; ``ros`` and ``foxglove`` False leave those out (about 0.1 ms
+        of the fusion thread per pose that nobody would read). The frames are kept either
+        way, so they are right when asked for."""
         stamp_s = est.t + utc_offset_s
         odom_from_base = self.keeper.update(est, corrections)
         map_from_odom = self.keeper.map_from_odom
         n = self.names
-        forms = PoseForms(
-            json=encode_pose(est, seq, utc_offset_s, self.frame),
-            odometry=odometry_cdr(est, stamp_s, odom_from_base, map_from_odom, n),
-            tf=tf_message_cdr(stamp_s, [(n.map, n.odom, map_from_odom),
-                                        (n.odom, n.base, odom_from_base)]),
-            stamp_ns=round(stamp_s * 1e9))
+        forms = PoseForms(json=encode_pose(est, seq, utc_offset_s, self.frame), odometry=b"",
+                          tf=b"", stamp_ns=round(stamp_s * 1e9))
+        if ros:
+            forms.odometry = odometry_cdr(est, stamp_s, odom_from_base, map_from_odom, n)
+            forms.tf = tf_message_cdr(stamp_s, [(n.map, n.odom, map_from_odom),
+                                                (n.odom, n.base, odom_from_base)])
         if foxglove:
             forms.foxglove = self._foxglove(est, forms.stamp_ns, odom_from_base, map_from_odom)
         return forms

@@ -118,9 +118,12 @@ def _t(m: Mat3) -> Mat3:
 
 
 def _mm(a: Mat3, b: Mat3) -> Mat3:
-    bt = _t(b)
-    return tuple(tuple(sum(a[i][k] * bt[j][k] for k in range(3)) for j in range(3))
-                 for i in range(3))  # type: ignore[return-value]
+    # Written out: this runs for every published pose, and generator sums cost ten times more.
+    (a0, a1, a2), (a3, a4, a5), (a6, a7, a8) = a
+    (b0, b1, b2), (b3, b4, b5), (b6, b7, b8) = b
+    return ((a0 * b0 + a1 * b3 + a2 * b6, a0 * b1 + a1 * b4 + a2 * b7, a0 * b2 + a1 * b5 + a2 * b8),
+            (a3 * b0 + a4 * b3 + a5 * b6, a3 * b1 + a4 * b4 + a5 * b7, a3 * b2 + a4 * b5 + a5 * b8),
+            (a6 * b0 + a7 * b3 + a8 * b6, a6 * b1 + a7 * b4 + a8 * b7, a6 * b2 + a7 * b5 + a8 * b8))
 
 
 def _madd(a: Mat3, b: Mat3) -> Mat3:
@@ -176,10 +179,11 @@ def rotation_cov_enu(est: Estimate) -> Mat3:
     roll_ned = (cy * cp, sy * cp, -sp)
     pitch_ned = (-sy, cy, 0.0)
     yaw_ned = (0.0, 0.0, 1.0)
-    axes = [(a[1], a[0], -a[2]) for a in (roll_ned, pitch_ned, yaw_ned)]
-    var = (est.std_roll_rad ** 2, est.std_pitch_rad ** 2, est.std_yaw_rad ** 2)
-    return tuple(tuple(sum(axes[k][i] * var[k] * axes[k][j] for k in range(3))
-                       for j in range(3)) for i in range(3))  # type: ignore[return-value]
+    # J's columns are the axes in ENU (swap north/east, negate down); J diag(var) Jᵀ.
+    j: Mat3 = tuple(zip(*[(a[1], a[0], -a[2]) for a in (roll_ned, pitch_ned, yaw_ned)],
+                        strict=True))  # type: ignore[assignment]
+    return similar(j, _diag(est.std_roll_rad ** 2, est.std_pitch_rad ** 2,
+                            est.std_yaw_rad ** 2))
 
 
 def twist_linear_cov_flu(est: Estimate) -> Mat3:

@@ -388,8 +388,10 @@ class Service:
 
     def _publish(self, est: Estimate) -> None:
         rec, live = self.recorder, self.foxglove
+        observed = rec is not None or live is not None
         forms = self.outputs.make(est, self._seq, self._utc_offset, self.core.corrections,
-                                  foxglove=rec is not None or live is not None)
+                                  foxglove=observed,
+                                  ros=observed or self.cfg.zenoh.ros2.enabled)
         self._seq += 1
         self.zenoh.publish_pose(forms.json)
         self.zenoh.publish_ros2(forms.odometry, forms.tf)
