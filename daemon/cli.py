@@ -97,12 +97,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BROKEN_PIPE
 
 
-def _main(argv: Sequence[str] | None) -> int:
+def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = build_parser()
     args, extra = parser.parse_known_args(argv)
     if extra:  # reported by the (sub)command they were given to, with its usage line
         usage: argparse.ArgumentParser = getattr(args, "usage_parser", parser)
         usage.error(f"unrecognized arguments: {' '.join(extra)}")
+    return args
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    try:
+        args = _parse(argv)
+    except SystemExit as exc:  # usage errors (64), --help and --version (0): a status to return
+        return exc.code if isinstance(exc.code, int) else EX_USAGE
     level = logging.WARNING - 10 * min(args.verbose, 2)
     logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     try:

@@ -29,10 +29,7 @@ def _cli(*args: str, stdout: int | None = subprocess.PIPE, timeout: float = 60
 
 
 def _exit_code(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:
-    try:
-        code = main(args)
-    except SystemExit as exc:  # argparse's own errors leave through parser.exit
-        code = int(exc.code or 0)
+    code = main(args)  # argparse's own errors too: main returns the status
     return code, capsys.readouterr().err
 
 
@@ -81,9 +78,7 @@ OWN = {"dmars": {"--preset", "--mounting", "--counter-jump"},
 @pytest.mark.parametrize("device", sorted(OWN))
 def test_each_fake_shows_only_its_own_options(device: str,
                                               capsys: pytest.CaptureFixture[str]) -> None:
-    with pytest.raises(SystemExit) as exc:
-        main(["fake", device, "--help"])
-    assert exc.value.code == 0
+    assert main(["fake", device, "--help"]) == 0
     shown = capsys.readouterr().out
     others = set().union(*(o for d, o in OWN.items() if d != device)) - OWN[device]
     for option in OWN[device]:

@@ -44,10 +44,8 @@ def test_simulate_other_seed_and_clean_differ(tmp_path: Path) -> None:
 
 def test_simulate_rejects_bad_arguments(tmp_path: Path,
                                         capsys: pytest.CaptureFixture[str]) -> None:
-    with pytest.raises(SystemExit) as exc:  # argparse's own check of the value
-        main(["simulate", "--scenario", "ntu-loop", "--duration", "-5",
-              "--out", str(tmp_path / "x")])
-    assert exc.value.code == 64
+    assert main(["simulate", "--scenario", "ntu-loop", "--duration", "-5",
+                 "--out", str(tmp_path / "x")]) == 64  # argparse's own check of the value
     assert "--duration" in capsys.readouterr().err
     assert main(["simulate", "--scenario", "mars", "--out", str(tmp_path / "y")]) == 64
     assert "figure-eight" in capsys.readouterr().err  # names the choices
