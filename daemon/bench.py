@@ -47,36 +47,11 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int | float):
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, list | tuple):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise TypeError(f"no TOML for {v!r}")
-
-
 def to_toml(tables: dict[str, Any]) -> str:
-    """A small TOML writer for nested dicts of scalars and arrays (tables last)."""
-    lines: list[str] = []
+    """The generated configuration as TOML (the one writer, :func:`daemon.schema.dumps_toml`)."""
+    from daemon.schema import dumps_toml
 
-    def emit(prefix: str, d: dict[str, Any]) -> None:
-        scalars = {k: v for k, v in d.items() if not isinstance(v, dict)}
-        subs = {k: v for k, v in d.items() if isinstance(v, dict)}
-        if prefix and scalars:
-            lines.append(f"[{prefix}]")
-        for k, v in scalars.items():
-            lines.append(f"{k} = {_toml_value(v)}")
-        if scalars:
-            lines.append("")
-        for k, v in subs.items():
-            emit(f"{prefix}.{k}" if prefix else k, v)
-
-    emit("", tables)
-    return "\n".join(lines)
+    return dumps_toml(tables)
 
 
 @dataclass(slots=True)
@@ -97,7 +72,9 @@ class BenchOptions:
     loop: bool = False  # loop the fakes' streams (runs longer than the scenario)
     fake_tick_s: float = 0.02
     daemon_debug: bool = False  # -vv: debug log (thread ids, every state change)
-    ros2_odometry_key: str = ""
+    # More configuration, table by table (merged into the generated one), e.g.
+    # {"foxglove": {"enabled": True, "port": 0}, "zenoh": {"ros2": {"enabled": True}}}.
+    config_tables: dict[str, dict[str, Any]] = field(default_factory=dict)
     # Alignment the daemon is told to do (simulator s); None: the scenario's stationary span.
     alignment_s: float | None = None
     extra_env: dict[str, str] = field(default_factory=dict)  # e.g. NOTIFY_SOCKET
@@ -159,13 +136,12 @@ class Bench:
         m = self.meta
         o = self.opts
         zenoh: dict[str, Any] = {"mode": o.zenoh_mode, "prefix": o.prefix,
-                                 "pose_rate_hz": o.pose_rate_hz,
-                                 "ros2_odometry_key": o.ros2_odometry_key}
+                                 "pose_rate_hz": o.pose_rate_hz}
         if o.zenoh_mode == "client":
             zenoh["connect"] = [self.router_endpoint]
         else:
             zenoh["listen"] = [self.endpoint]
-        return {
+        cfg: dict[str, Any] = {
             "version": 1,
             "devices": {
                 "imu": {"port": self.links["dmars"]},
@@ -185,6 +161,9 @@ class Bench:
             "zenoh": zenoh,
             "recording": {"enabled": o.record, "directory": str(self.recordings)},
         }
+        for table, values in o.config_tables.items():
+            cfg.setdefault(table, {}).update(values)
+        return cfg
 
     def write_config(self) -> None:
         self.config_path.write_text(to_toml(self.config_dict()))
