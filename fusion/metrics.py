@@ -102,3 +102,12 @@ def consistency(poses: NDArray[np.float64], truth: NDArray[np.float64]) -> dict[
     std = np.interp(ref[:, 0], poses[:, 0], poses[:, 18])
     out["heading"] = float(np.mean(np.abs(err) <= 3.0 * std))
     return out
+
+
+def horizontal_errors(poses: NDArray[np.float64], truth: NDArray[np.float64]
+                      ) -> NDArray[np.float64]:
+    """Horizontal error (m) at each truth time inside the span the poses cover."""
+    start, end = max(poses[0, T], truth[0, T]), min(poses[-1, T], truth[-1, T])
+    ref = truth[(truth[:, T] >= start) & (truth[:, T] <= end)]
+    est = interpolate_to(ref[:, T], poses)
+    return np.asarray(np.hypot(est[:, NORTH] - ref[:, NORTH], est[:, EAST] - ref[:, EAST]))
