@@ -56,17 +56,22 @@ def stale_modules(directory: Path, record: Mapping[str, str]) -> list[str]:
 
 class _FromSource(importlib.abc.MetaPathFinder):
     """Finds ``fusion.<name>`` in its ``.py`` file for the named modules, so a compiled file
-    beside it is not loaded."""
+    beside it is not loaded. ``reason`` is logged once, when the first of them is imported (a
+    command that never runs the hot path, such as ``check-config``, says nothing)."""
 
-    def __init__(self, directory: Path, names: Sequence[str]) -> None:
+    def __init__(self, directory: Path, names: Sequence[str], reason: str = "") -> None:
         self.directory = directory
         self.names = frozenset(names)
+        self.reason = reason
 
     def find_spec(self, fullname: str, path: Sequence[str] | None = None,
                   target: ModuleType | None = None) -> importlib.machinery.ModuleSpec | None:
         package, _, name = fullname.rpartition(".")
         if package != __name__ or name not in self.names:
             return None
+        if self.reason:
+            log.warning("fusion runs interpreted (about half the speed): %s", self.reason)
+            self.reason = ""
         return importlib.util.spec_from_file_location(fullname, self.directory / f"{name}.py")
 
 
@@ -81,10 +86,8 @@ def run_interpreted(reason: str = "") -> None:
     if loaded:
         raise RuntimeError(f"fusion modules already imported compiled: {', '.join(loaded)}")
     if names and not _interpreted:
-        sys.meta_path.insert(0, _FromSource(_HERE, names))
+        sys.meta_path.insert(0, _FromSource(_HERE, names, reason))
         _interpreted.extend(names)
-        if reason:
-            log.warning("fusion runs interpreted (about half the speed): %s", reason)
 
 
 def compiled_modules() -> list[str]:

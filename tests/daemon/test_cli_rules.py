@@ -24,8 +24,13 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def _cli(*args: str, stdout: int | None = subprocess.PIPE, timeout: float = 60
          ) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "daemon", *args], cwd=ROOT, text=True,
+    proc = subprocess.run([sys.executable, "-m", "daemon", *args], cwd=ROOT, text=True,
                           stdout=stdout, stderr=subprocess.PIPE, timeout=timeout)
+    # A tree edited since the last build says once that fusion runs interpreted: that line is
+    # the edit loop's, not the command's.
+    proc.stderr = "".join(line for line in proc.stderr.splitlines(keepends=True)
+                          if "fusion runs interpreted" not in line)
+    return proc
 
 
 def _exit_code(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:
