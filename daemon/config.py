@@ -16,7 +16,7 @@ from daemon import limits
 from daemon.schema import SchemaError, build
 from daemon.textfile import MIB, TextFileError, read_bytes, read_text
 from fusion.dataset import SensorSpecs, VehicleGeometry
-from fusion.mcra import McraParams
+from fusion.mcra_params import McraParams
 
 CONFIG_VERSION = 1
 BENCH_DIR = "/tmp/aided-ins"
@@ -239,7 +239,32 @@ _REMOVED_KEYS = {
 }
 
 
+def _frame_in_samples(data: dict[str, object], drop: bool) -> None:
+    """``fusion.mcra.frame_len``/``hop`` (samples) became ``frame_s`` (a duration, so the
+    latency does not grow at a slower IMU). A recording made before replays with its frame
+    converted at its own IMU rate; a configuration is told the value to write instead."""
+    fusion = data.get("fusion")
+    mcra = fusion.get("mcra") if isinstance(fusion, dict) else None
+    if not isinstance(mcra, dict) or not ({"frame_len", "hop"} & set(mcra)):
+        return
+    sensors = data.get("sensors")
+    rate = sensors.get("imu_rate_hz", 200.0) if isinstance(sensors, dict) else 200.0
+    n = mcra.get("frame_len", 700)
+    seconds = (n / rate if isinstance(n, int) and not isinstance(n, bool)
+               and isinstance(rate, int | float) and rate > 0 else None)
+    if not drop:
+        key = "frame_len" if "frame_len" in mcra else "hop"
+        hint = f" (frame_s = {seconds:g} for these samples)" if seconds is not None else ""
+        raise SchemaError(f"fusion.mcra.{key}", "removed: the frame is a duration now, "
+                          f"fusion.mcra.frame_s in seconds, the hop half of it{hint}")
+    mcra.pop("frame_len", None)
+    mcra.pop("hop", None)
+    if seconds is not None and "frame_s" not in mcra:
+        mcra["frame_s"] = seconds
+
+
 def _check_removed(data: dict[str, object], drop: bool) -> None:
+    _frame_in_samples(data, drop)
     for path, why in _REMOVED_KEYS.items():
         parent: object = data
         for name in path[:-1]:
@@ -252,13 +277,17 @@ def _check_removed(data: dict[str, object], drop: bool) -> None:
 
 def _check_mcra(cfg: Config) -> None:
     m, rate = cfg.fusion.mcra, cfg.sensors.imu_rate_hz
-    if m.frame_len > MAX_MCRA_FRAME_LEN:
-        raise SchemaError("fusion.mcra.frame_len", f"must be <= {MAX_MCRA_FRAME_LEN}, "
-                          f"got {m.frame_len}")
-    if m.frame_len / rate > MAX_MCRA_FRAME_S:
-        raise SchemaError("fusion.mcra.frame_len", f"{m.frame_len} samples at "
-                          f"sensors.imu_rate_hz {rate:g} are {m.frame_len / rate:g} s: the "
-                          f"frame (the filter's delay) must be <= {MAX_MCRA_FRAME_S:g} s")
+    if m.frame_s > MAX_MCRA_FRAME_S:
+        raise SchemaError("fusion.mcra.frame_s", f"the frame (the filter's delay) must be <= "
+                          f"{MAX_MCRA_FRAME_S:g} s, got {m.frame_s:g}")
+    samples = m.frame_s * rate
+    if samples > MAX_MCRA_FRAME_LEN:
+        raise SchemaError("fusion.mcra.frame_s", f"{m.frame_s:g} s at sensors.imu_rate_hz "
+                          f"{rate:g} are {samples:.0f} samples, at most {MAX_MCRA_FRAME_LEN}")
+    try:
+        m.frame_len(rate)
+    except ValueError as exc:
+        raise SchemaError("fusion.mcra.frame_s", f"{exc} (sensors.imu_rate_hz)") from None
     if m.low_cut_hz >= rate / 2:
         raise SchemaError("fusion.mcra.low_cut_hz", f"must be below the IMU's Nyquist "
                           f"frequency {rate / 2:g} Hz, got {m.low_cut_hz}")

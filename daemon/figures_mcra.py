@@ -87,16 +87,18 @@ def make_figures(dataset: Dataset, out_dir: Path, params: McraParams, axis: str 
     rate = dataset.meta.sensors.imu_rate_hz
     t = dataset.imu[:, 0]
     accel = np.ascontiguousarray(dataset.imu[:, 1:4])
-    if accel.shape[0] < 2 * params.frame_len:
+    n = params.frame_len(rate)
+    hop = n // 2
+    if accel.shape[0] < 2 * n:
         raise ValueError(f"the run has {accel.shape[0]} IMU samples; the figures need at least "
-                         f"two frames ({2 * params.frame_len})")
+                         f"two frames ({2 * n})")
     paths: list[Path] = []
     run = trace(accel, params, rate)
     mcra = run.mcra
     freqs = mcra.frequencies_hz
-    win = np.sqrt(0.5 - 0.5 * np.cos(2 * np.pi * np.arange(params.frame_len) / params.frame_len))
+    win = np.sqrt(0.5 - 0.5 * np.cos(2 * np.pi * np.arange(n) / n))
     label = f"a{axis}"
-    setting = (f"N={params.frame_len}, M={params.hop}, δ={params.delta:g}, "
+    setting = (f"N={n} ({params.frame_s:g} s), M={hop}, δ={params.delta:g}, "
                f"low cut {params.low_cut_hz:g} Hz, floor {params.floor:g}")
 
     # Fig. 1: the stationary spectrum with the noise estimate over it.
@@ -108,7 +110,7 @@ def make_figures(dataset: Dataset, out_dir: Path, params: McraParams, axis: str 
     if stat.noise.shape[0] > warm:
         raw_p = np.mean(stat.power[warm:, :, ch], axis=0)
         lam = np.mean(stat.noise[warm:, :, ch], axis=0)
-        red_p = _frames_power(stat.output[:, ch], params.frame_len, params.hop, win)
+        red_p = _frames_power(stat.output[:, ch], n, hop, win)
         wsum = float(win.sum())
         ax.semilogy(freqs, _amplitude(raw_p, wsum), lw=0.8, label=f"raw {label}")
         ax.semilogy(freqs, _amplitude(lam, wsum), lw=1.4, label="MCRA noise estimate √λ")
@@ -147,7 +149,7 @@ def make_figures(dataset: Dataset, out_dir: Path, params: McraParams, axis: str 
     fig, ax = plt.subplots(figsize=(10, 5))
     frames = run.presence.shape[0]
     # frame l covers samples [(l-1)M, (l+1)M): its centre is at l·M
-    centres = t[0] + np.arange(frames) * params.hop / rate
+    centres = t[0] + np.arange(frames) * hop / rate
     image = ax.pcolormesh(centres, freqs, run.presence[:, :, ch].T, shading="nearest",
                           vmin=0.0, vmax=1.0, cmap="viridis")
     fig.colorbar(image, ax=ax, label="presence probability p'")

@@ -7,11 +7,11 @@ locally smoothed power to its running minimum. The estimated noise amplitude is 
 from each bin (with a spectral floor) and the frames are overlap-added back.
 
 Frames and exactness
-    Frames of N = ``frame_len`` samples with hop M = N/2. Analysis and synthesis windows are both
-    sqrt(periodic Hann), whose squares sum to one at 50 % overlap. The output is formed as
-    ``y = x - c`` where ``c`` is the overlap-added *removed* part ``(1 - G)·Y``: mathematically the
-    same as resynthesising ``G·Y``, but a gain of exactly one gives ``c = 0`` and therefore ``y``
-    bit-identical to ``x``.
+    Frames of N samples (``frame_s`` at the IMU rate) with hop M = N/2. Analysis and synthesis
+    windows are both sqrt(periodic Hann), whose squares sum to one at 50 % overlap. The output
+    is formed as ``y = x - c`` where ``c`` is the overlap-added *removed* part ``(1 - G)·Y``:
+    mathematically the same as resynthesising ``G·Y``, but a gain of exactly one gives
+    ``c = 0`` and therefore ``y`` bit-identical to ``x``.
 
 Low-band protection
     Gravity and the vehicle's slow specific force are the most stationary part of an accelerometer
@@ -74,12 +74,13 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
 
 from fusion.iir import butter2_lowpass, filter_rows, steady_state
+from fusion.mcra_params import McraParams
 
 log = logging.getLogger(__name__)
 
@@ -90,69 +91,6 @@ WHITE_NOISE_FALSE_PRESENCE = 0.0104
 
 _TINY = float(np.finfo(np.float64).tiny)
 _MAX_FRAMES = 1024  # frames processed together (bounds the memory of a long batch)
-
-
-@dataclass(slots=True, frozen=True)
-class McraParams:
-    """MCRA parameters, named by the paper's symbols; defaults are the paper's (200 Hz).
-
-    The smoothing factors and L are stated for a hop of ``reference_hop_s`` seconds (the paper's
-    M = 350 samples at 200 Hz). For any other hop M' the filter keeps the time constants:
-    α' = α^(M'/M) and L' = round(L·M/M') (see ``effective``).
-    """
-
-    frame_len: int = field(default=700, metadata={
-        "min": 4, "doc": "N: samples per STFT frame (even)."})
-    hop: int = field(default=350, metadata={
-        "min": 2, "doc": "M: samples between frames; must be N/2 (50 % overlap)."})
-    alpha_s: float = field(default=0.8, metadata={
-        "gt": 0.0, "max": 0.999999, "doc": "α_s: time smoothing of the local power (eq. 2)."})
-    alpha_p: float = field(default=0.1, metadata={
-        "gt": 0.0, "max": 0.999999, "doc": "α_p: smoothing of the presence probability (eq. 9)."})
-    alpha_d: float = field(default=0.95, metadata={
-        "gt": 0.0, "max": 0.999999, "doc": "α_d: noise averaging when no signal (eqs. 10-11)."})
-    L: int = field(default=15, metadata={
-        "min": 1, "doc": "L: frames between resets of the temporary minimum (eqs. 5-6)."})
-    delta: float = field(default=2.9, metadata={
-        "gt": 1.0, "doc": "δ: presence threshold on the power ratio S/S_min (eq. 8)."})
-    low_cut_hz: float = field(default=1.0, metadata={
-        "min": 0.0, "doc": "Below this the gain is one and a causal baseline is kept (0: off)."})
-    floor: float = field(default=0.1, metadata={
-        "min": 0.0, "max": 1.0, "doc": "Spectral floor: smallest gain of a bin (1: no change)."})
-    reference_hop_s: float = field(default=1.75, metadata={
-        "gt": 0.0, "doc": "Hop duration at which alpha_* and L are stated (paper: 350/200 Hz)."})
-
-    def __post_init__(self) -> None:
-        if self.frame_len < 4 or self.frame_len % 2:
-            raise ValueError(f"frame_len must be even and >= 4, got {self.frame_len}")
-        if self.hop * 2 != self.frame_len:
-            raise ValueError(
-                f"hop must be frame_len/2 = {self.frame_len // 2} (50 % overlap), got {self.hop}")
-        for name in ("alpha_s", "alpha_p", "alpha_d"):
-            value = getattr(self, name)
-            if not 0.0 < value < 1.0:
-                raise ValueError(f"{name} must be in (0, 1), got {value}")
-        if self.L < 1:
-            raise ValueError(f"L must be >= 1, got {self.L}")
-        if not self.delta > 1.0:
-            raise ValueError(f"delta must be > 1 (a power ratio), got {self.delta}")
-        if not (math.isfinite(self.low_cut_hz) and self.low_cut_hz >= 0.0):
-            raise ValueError(f"low_cut_hz must be >= 0, got {self.low_cut_hz}")
-        if not 0.0 <= self.floor <= 1.0:
-            raise ValueError(f"floor must be in [0, 1], got {self.floor}")
-        if not self.reference_hop_s > 0.0:
-            raise ValueError(f"reference_hop_s must be > 0, got {self.reference_hop_s}")
-
-    @classmethod
-    def with_frame(cls, frame_len: int, base: McraParams | None = None) -> McraParams:
-        """``base`` (default: the paper's) with another frame length and hop N/2."""
-        return replace(base or cls(), frame_len=frame_len, hop=frame_len // 2)
-
-    def effective(self, rate_hz: float) -> tuple[float, float, float, int]:
-        """Per-frame (α_s, α_p, α_d, L) at ``rate_hz``, rescaled to keep the time constants."""
-        ratio = (self.hop / rate_hz) / self.reference_hop_s
-        return (self.alpha_s ** ratio, self.alpha_p ** ratio, self.alpha_d ** ratio,
-                max(1, round(self.L / ratio)))
 
 
 class Mcra:
@@ -189,7 +127,9 @@ class Mcra:
             raise ValueError(f"{len(self.names)} names given for {channels} channels")
         self.alpha_s, self.alpha_p, self.alpha_d, self.L = p.effective(rate_hz)
 
-        n, m = p.frame_len, p.hop
+        n = p.frame_len(rate_hz)
+        m = n // 2
+        self._n, self._m = n, m
         self.bins = n // 2 + 1
         k = np.arange(n)
         self._win: FloatArray = np.sqrt(0.5 - 0.5 * np.cos(2.0 * np.pi * k / n))
@@ -240,16 +180,18 @@ class Mcra:
     # ------------------------------------------------------------------ properties
     @property
     def frame_len(self) -> int:
-        return self.params.frame_len
+        """N, samples per frame at this rate."""
+        return self._n
 
     @property
     def hop(self) -> int:
-        return self.params.hop
+        """M = N/2."""
+        return self._m
 
     @property
     def latency_samples(self) -> int:
         """Worst-case samples between an input sample and its final output (N - 1)."""
-        return self.params.frame_len - 1
+        return self._n - 1
 
     @property
     def latency_s(self) -> float:
@@ -273,7 +215,7 @@ class Mcra:
     @property
     def frequencies_hz(self) -> FloatArray:
         """Centre frequency of each bin, shape (bins,)."""
-        return np.arange(self.bins, dtype=np.float64) * (self.rate_hz / self.params.frame_len)
+        return np.arange(self.bins, dtype=np.float64) * (self.rate_hz / self._n)
 
     @property
     def cutoff_bins(self) -> int:
@@ -347,7 +289,7 @@ class Mcra:
             self._reject(x)
         n = x.shape[0]
         fill = self._fill
-        m = self.params.hop
+        m = self._m
         if fill + n < m:  # the common case when fed one sample at a time: copy and return
             self._acc[fill:fill + n] = x
             self._fill = fill + n
@@ -378,7 +320,7 @@ class Mcra:
             raise RuntimeError("MCRA was flushed; make a new instance for a new stream")
         self._pend.extend(values)
         self._npend += 1
-        if self._fill + self._npend < self.params.hop:
+        if self._fill + self._npend < self._m:
             return self._empty
         return self.push(self._empty)
 
@@ -388,7 +330,7 @@ class Mcra:
             return self._empty
         self._settle()
         self._flushed = True
-        m = self.params.hop
+        m = self._m
         fill = self._fill
         # Pad with residual zeros: one block to complete the partial one, one more for its end.
         extra = m if fill else 0
@@ -417,7 +359,7 @@ class Mcra:
                 c = self.channels
                 if self._zi is None:  # steady state on the mean of the first hop (not on
                     # one noisy sample, whose offset would decay through the first frames)
-                    first = block[:min(real, self.params.hop)].mean(axis=0).tolist()
+                    first = block[:min(real, self._m)].mean(axis=0).tolist()
                     z1, z2 = steady_state(self._iir)
                     self._zi = [z1 * v for v in first] + [z2 * v for v in first]
                 base = np.array(filter_rows(self._iir, block.ravel().tolist(), c, self._zi))
@@ -432,13 +374,13 @@ class Mcra:
         Returns the samples that became final: the block before each processed one. Long runs
         go in pieces of at most ``_MAX_FRAMES`` frames to bound the memory.
         """
-        m = self.params.hop
+        m = self._m
         k = rows.shape[0] // m
         if k > _MAX_FRAMES:
             step = _MAX_FRAMES * m
             return np.concatenate([self._run(rows[i:i + step], max(0, min(step, real - i)))
                                    for i in range(0, rows.shape[0], step)])
-        c, n = self.channels, self.params.frame_len
+        c, n = self.channels, self._n
         resid = np.concatenate((self._rprev, self._residual(rows, real)), axis=1)
         self._rprev = resid[:, -m:].copy()
         # All frames of this push at once: (k, C, N) windowed, their spectra and powers. numpy

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from fusion.dataset import DatasetMeta, VehicleGeometry
 from fusion.ekf import FilterParams
 from fusion.integrity import ResetPolicy
-from fusion.mcra import McraParams
+from fusion.mcra_params import McraParams
 
 
 @dataclass(slots=True)

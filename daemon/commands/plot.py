@@ -47,8 +47,9 @@ def _add_mcra(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="directory for the PNG files (created if missing)")
     p.add_argument("--axis", choices=("x", "y", "z"), default="x",
                    help="accelerometer axis to draw (default x, as in the paper)")
-    p.add_argument("--frame-len", type=int, default=None, metavar="N",
-                   help="frame length N (hop N/2, time constants rescaled); default 700")
+    p.add_argument("--frame-s", type=float, default=None, metavar="S",
+                   help="frame duration in seconds (N = S x the IMU rate, hop N/2, time "
+                        "constants rescaled); default 3.5")
     p.add_argument("--delta", type=float, default=None, help="presence threshold δ")
     p.add_argument("--low-cut-hz", type=float, default=None,
                    help="low-band protection cut-off in Hz (0 turns it off)")
@@ -61,14 +62,13 @@ def _run_mcra(args: argparse.Namespace) -> int:
 
     from daemon.dataset_files import DatasetError, read_dataset
     from daemon.figures_mcra import make_figures
-    from fusion.mcra import McraParams
+    from fusion.mcra_params import McraParams
 
     try:
         params = McraParams()
-        if args.frame_len is not None:
-            params = McraParams.with_frame(args.frame_len, params)
-        changes = {k: v for k, v in (("delta", args.delta), ("low_cut_hz", args.low_cut_hz),
-                                     ("floor", args.floor)) if v is not None}
+        options = (("frame_s", args.frame_s), ("delta", args.delta),
+                   ("low_cut_hz", args.low_cut_hz), ("floor", args.floor))
+        changes = {k: v for k, v in options if v is not None}
         params = replace(params, **changes)
     except ValueError as exc:
         raise UsageError(str(exc)) from None

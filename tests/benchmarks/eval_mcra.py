@@ -53,7 +53,7 @@ def mcra_filter(name: str, params: McraParams) -> Filter:
         out = mcra.batch(noisy)
         gains = mcra.gain_history
         return out, [Mcra(params, 3, FS, gains=gains).batch(p) for p in parts]
-    return Filter(name, params.frame_len - 1, run)
+    return Filter(name, params.frame_len(FS) - 1, run)
 
 
 def butterworth(cut_hz: float, order: int = 4) -> Filter:
@@ -147,7 +147,8 @@ def main() -> None:
         mcra_filter(f"MCRA N=64 δ={short.delta:g}", short),
         mcra_filter(f"MCRA N=64 δ={short_cal.delta:g} (1 % cal.)", short_cal),
         # the paper's per-frame α and L at N = 64, i.e. time constants 11x shorter
-        mcra_filter("MCRA N=64 not rescaled", replace(short, reference_hop_s=short.hop / FS)),
+        mcra_filter("MCRA N=64 not rescaled",
+                    replace(short, reference_hop_s=short.frame_len(FS) / 2 / FS)),
         butterworth(5.0),
         butterworth(2.0),
         savgol(101, 3),

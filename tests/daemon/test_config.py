@@ -30,7 +30,8 @@ def test_example_file_passes_and_sets_truck_values():
     cfg = _example()
     assert cfg.devices.imu.port == "/dev/dmars"
     assert cfg.devices.wheels.interface == "socketcan"
-    assert cfg.fusion.mcra.frame_len == 700
+    assert cfg.fusion.mcra.frame_s == 3.5
+    assert cfg.fusion.mcra.frame_len(cfg.sensors.imu_rate_hz) == 700
     with pytest.raises(ConfigError, match=r"zenoh\.tls\.root_ca_certificate: /etc/aided-ins/"
                        r"tls/ca\.pem: no such file"):
         check_files(cfg, str(EXAMPLE))
@@ -98,8 +99,12 @@ def test_minimal_file_is_valid():
         ({"version": 1, "fusion": {"mcra": {"alpha_d": 1.5}}}, "fusion.mcra.alpha_d",
          "must be <= 0.999999"),
         ({"version": 1, "fusion": {"mcra": {"delta": 1.0}}}, "fusion.mcra.delta", "must be > 1"),
-        ({"version": 1, "fusion": {"mcra": {"frame_len": 700, "hop": 300}}}, "fusion.mcra",
-         "hop must be frame_len/2"),
+        ({"version": 1, "fusion": {"mcra": {"frame_len": 350, "hop": 175}}},
+         "fusion.mcra.frame_len", "frame_s = 1.75"),
+        ({"version": 1, "fusion": {"mcra": {"frame_s": 0.0}}}, "fusion.mcra.frame_s",
+         "must be > 0"),
+        ({"version": 1, "sensors": {"imu_rate_hz": 10.0}, "fusion": {"mcra": {"frame_s": 0.2}}},
+         "fusion.mcra.frame_s", "at least 4"),
         ({"version": 1, "fusion": {"mcra": {"alpha_s": 0.0}}}, "fusion.mcra.alpha_s",
          "must be > 0"),
         ({"version": 1, "fusion": {"noise_reduction": "wiener"}}, "fusion.noise_reduction",

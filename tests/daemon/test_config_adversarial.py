@@ -139,9 +139,12 @@ CASES: list[tuple[str, Case, str]] = [
     ("bias-absurd", _toml("[sensors]\ngyro_bias_deg_h = 1e308\n"), "sensors.gyro_bias_deg_h"),
     ("tau-zero", _toml("[sensors]\ngyro_bias_drift_tau_s = 0.0\n"),
      "sensors.gyro_bias_drift_tau_s"),
-    ("frame-len-huge", _toml("[fusion.mcra]\nframe_len = 200000000\nhop = 100000000\n"),
-     "fusion.mcra.frame_len"),
-    ("frame-too-long-in-time", _toml("[fusion.mcra]\nframe_len = 20000\nhop = 10000\n"),
+    ("frame-huge", _toml("[fusion.mcra]\nframe_s = 1e9\n"), "fusion.mcra.frame_s"),
+    ("frame-too-long-in-time", _toml("[fusion.mcra]\nframe_s = 100.0\n"),
+     "fusion.mcra.frame_s"),
+    ("frame-too-many-samples", _toml("[sensors]\nimu_rate_hz = 5000.0\n"
+                                     "[fusion.mcra]\nframe_s = 20.0\n"), "fusion.mcra.frame_s"),
+    ("frame-in-samples", _toml("[fusion.mcra]\nframe_len = 700\nhop = 350\n"),
      "fusion.mcra.frame_len"),
     ("low-cut-above-nyquist", _toml("[fusion.mcra]\nlow_cut_hz = 150.0\n"),
      "fusion.mcra.low_cut_hz"),
@@ -210,7 +213,7 @@ def test_the_cases_cover_every_class() -> None:
                    "prefix-wildcard", "prefix-nul", "ros2-topic-wildcard",
                    "tls-without-certificates", "dbc-missing", "dbc-unparseable",
                    "dbc-no-message", "dbc-no-signal", "can-interface", "imu-rate-absurd",
-                   "frame-len-huge", "counter-bits-removed"):
+                   "frame-huge", "counter-bits-removed"):
         assert wanted in ids
 
 

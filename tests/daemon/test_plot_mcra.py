@@ -49,5 +49,5 @@ def test_plot_mcra_bad_inputs(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert main(["plot", "mcra", str(tmp_path / "short"), "--out", str(tmp_path / "o")]) == 65
     assert "at least two frames" in capsys.readouterr().err
     assert main(["plot", "mcra", str(tmp_path / "short"), "--out", str(tmp_path / "o"),
-                 "--frame-len", "63"]) == 64
-    assert "frame_len" in capsys.readouterr().err
+                 "--frame-s", "-1"]) == 64
+    assert "frame_s" in capsys.readouterr().err

@@ -33,7 +33,7 @@ def _split(params: McraParams, noisy: np.ndarray, part: np.ndarray,
 
 def _tone_db(params: McraParams, onset_frame: int, frames_after: int, seed: int = 3) -> float:
     """Energy (dB) left of a 0.05 m/s² 23.3 Hz tone in hop ``frames_after`` after its onset."""
-    hop = params.hop
+    hop = params.frame_len(FS) // 2
     n = hop * (onset_frame + frames_after + 3)
     t = np.arange(n) / FS
     rng = np.random.default_rng(seed)
@@ -69,7 +69,7 @@ def test_tone_appearing_later_is_learned_within_2L_frames() -> None:
     rng = np.random.default_rng(5)
     x = 0.05 * np.sin(2 * np.pi * 23.3 * t) * (t >= onset * hop / FS)
     x = (x + 0.01 * rng.standard_normal(t.size))[:, None]
-    k = round(23.3 / FS * params.frame_len)
+    k = round(23.3 / FS * params.frame_len(FS))
     presence = []
     for i in range(0, x.shape[0], hop):
         mcra.push(x[i:i + hop])
@@ -106,8 +106,8 @@ def test_gravity_survives() -> None:
 def test_flushed_tail_is_reduced_like_the_rest() -> None:
     clean, noisy = _level_imu(100.0 + 123 / FS, seed=12)  # ends inside a hop
     err = Mcra(PAPER).batch(noisy) - clean
-    tail = np.sqrt(np.mean(err[-PAPER.hop:] ** 2))
-    middle = np.sqrt(np.mean(err[-20 * PAPER.frame_len:-2 * PAPER.frame_len] ** 2))
+    tail = np.sqrt(np.mean(err[-(PAPER.frame_len(FS) // 2):] ** 2))
+    middle = np.sqrt(np.mean(err[-20 * PAPER.frame_len(FS):-2 * PAPER.frame_len(FS)] ** 2))
     assert tail < 1.2 * middle, f"tail {tail:.4f} vs middle {middle:.4f} m/s² RMS"
 
 
@@ -125,7 +125,7 @@ def test_slow_specific_force_below_the_cutoff_is_kept() -> None:
     sway = np.zeros_like(clean)
     sway[:, 0] = 0.3 * np.sin(2 * np.pi * 0.2 * t)
     _, kept = _split(PAPER, noisy + sway, sway, channels=3)
-    after = 2 * PAPER.frame_len  # past the start-up (the first frame initialises MCRA)
+    after = 2 * PAPER.frame_len(FS)  # past the start-up (the first frame initialises MCRA)
     rms = np.sqrt(np.mean((kept[after:, 0] - sway[after:, 0]) ** 2))
     assert rms < 0.003, f"sway distorted by {rms:.5f} m/s² RMS"
 
@@ -214,8 +214,8 @@ def test_one_sample_pushes_equal_batch_and_latency_is_n_minus_1() -> None:
         final_at.extend([k] * got.shape[0])
         out.append(got)
     delays = np.array(final_at) - np.arange(len(final_at))
-    assert delays.max() == mcra.latency_samples == PAPER.frame_len - 1
-    assert delays.min() == PAPER.hop
+    assert delays.max() == mcra.latency_samples == PAPER.frame_len(FS) - 1
+    assert delays.min() == PAPER.frame_len(FS) // 2
     assert mcra.latency_s == pytest.approx(699 / 200)
     out.append(mcra.flush())
     assert np.array_equal(np.concatenate(out), Mcra(PAPER).batch(x))
@@ -303,7 +303,7 @@ def test_diagnostics_shapes_and_cutoff() -> None:
 
 
 @pytest.mark.parametrize("kwargs", [
-    {"hop": 300}, {"frame_len": 701, "hop": 350}, {"alpha_s": 1.0}, {"alpha_d": 0.0},
+    {"frame_s": 0.0}, {"frame_s": float("nan")}, {"alpha_s": 1.0}, {"alpha_d": 0.0},
     {"L": 0}, {"delta": 1.0}, {"low_cut_hz": -1.0}, {"floor": 1.5},
 ])
 def test_bad_parameters_are_rejected(kwargs: dict[str, float]) -> None:
@@ -317,3 +317,15 @@ def test_bad_shapes_are_rejected() -> None:
         mcra.push(np.zeros((5, 2)))
     with pytest.raises(ValueError, match="below Nyquist"):
         Mcra(McraParams(low_cut_hz=150.0))
+
+
+@pytest.mark.parametrize("rate_hz", [100.0, 104.0, 200.0, 400.0])
+def test_the_frame_is_a_duration_whatever_the_imu_rate(rate_hz: float) -> None:
+    # A 104 Hz IMU with a frame counted in samples had 6.7 s of latency; a duration keeps 3.5 s.
+    mcra = Mcra(PAPER, channels=3, rate_hz=rate_hz)
+    assert mcra.latency_s == pytest.approx(3.5, abs=1.5 / rate_hz)
+    assert mcra.hop * 2 == mcra.frame_len
+    # The hop lasts the reference 1.75 s at every rate, so the paper's factors hold as stated.
+    assert (mcra.alpha_s, mcra.alpha_p, mcra.alpha_d) == pytest.approx((0.8, 0.1, 0.95),
+                                                                       rel=5e-3)
+    assert mcra.L == 15
