@@ -160,6 +160,7 @@ class Bench:
                              "heading_deg": float(m.initial_heading_deg)},
             "zenoh": zenoh,
             "recording": {"enabled": o.record, "directory": str(self.recordings)},
+            "state": {"directory": str(self.dir / "state")},
         }
         for table, values in o.config_tables.items():
             cfg.setdefault(table, {}).update(values)

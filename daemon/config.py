@@ -210,6 +210,18 @@ class RecordingSection:
 
 
 @dataclass(slots=True)
+class StateSection:
+    """The navigation state kept across restarts (daemon/state_store.py has the rules)."""
+
+    enabled: bool = True
+    directory: str = field(default=f"{BENCH_DIR}/state", metadata={"nonempty": True})
+    # How old a saved state may be to be the prior of a restart: while moving (the encoders
+    # carry it over the time down), and parked.
+    max_moving_age_s: float = field(default=30.0, metadata={"gt": 0.0, "max": 600.0})
+    max_parked_age_s: float = field(default=86400.0, metadata={"gt": 0.0, "max": 3.2e7})
+
+
+@dataclass(slots=True)
 class LoggingSection:
     level: str = field(default="info",
                        metadata={"choices": ("debug", "info", "warning", "error")})
@@ -225,6 +237,7 @@ class Config:
     initial_pose: InitialPose = field(default_factory=_bench_pose)
     zenoh: ZenohSection = field(default_factory=ZenohSection)
     recording: RecordingSection = field(default_factory=RecordingSection)
+    state: StateSection = field(default_factory=StateSection)
     foxglove: FoxgloveSection = field(default_factory=FoxgloveSection)
     logging: LoggingSection = field(default_factory=LoggingSection)
 

@@ -14,6 +14,7 @@ same poses, byte for byte, UTC included. A pose the service published out of ban
 from __future__ import annotations
 
 import json
+import math
 import tomllib
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -28,6 +29,7 @@ from daemon.pose_json import PoseFrame, encode_pose
 from daemon.sample_codec import SAMPLE_TOPICS, decode_sample, decode_sample_json
 from daemon.timescale import TimeScale
 from fusion.measurements import Estimate
+from fusion.navstate import Prior, SavedState
 
 
 class RecordingError(ValueError):
@@ -96,6 +98,23 @@ def config_of(metadata: dict[str, str], source: str) -> Config:
         raise RecordingError(f"{source}: recorded configuration is not TOML: {exc}") from exc
 
 
+def prior_of(metadata: dict[str, str], source: str) -> Prior | None:
+    """The saved state the recorded run started from (metadata ``prior``; none recorded before
+    the state store existed), so the replay starts the same way."""
+    text = metadata.get("prior", "")
+    if not text:
+        return None
+    try:
+        state = SavedState.from_dict(json.loads(text))
+        text = metadata.get("prior_elapsed_s", "None")
+        elapsed = None if text == "None" else float(text)
+        if elapsed is not None and not 0.0 <= elapsed < math.inf:
+            raise ValueError(f"prior_elapsed_s {text}")
+        return Prior(state, elapsed)
+    except (json.JSONDecodeError, ValueError) as exc:
+        raise RecordingError(f"{source}: recorded prior state is unreadable: {exc}") from exc
+
+
 def replay_recording(paths: Iterable[Path]) -> ReplayResult:
     files = recording_files(list(paths))
     result = ReplayResult()
@@ -112,7 +131,8 @@ def replay_recording(paths: Iterable[Path]) -> ReplayResult:
             cfg = config_of(rec.metadata, str(path))
             recorded_code = rec.metadata.get("fusion_sha1")
             result.same_code = recorded_code is None or recorded_code == code_fingerprint()
-            core = make_core(cfg, TimeScale(float(rec.metadata.get("time_scale", "1"))))
+            core = make_core(cfg, TimeScale(float(rec.metadata.get("time_scale", "1"))),
+                             prior_of(rec.metadata, str(path)))
             prefix = cfg.zenoh.prefix.rstrip("/")
             p = cfg.initial_pose
             # The pose format the recording has (1: before the version key existed).

@@ -22,6 +22,7 @@ from daemon.config import Config
 from daemon.messages import SetPose
 from daemon.timescale import TimeScale
 from fusion.measurements import Estimate, ImuSample, NavState, WheelSample, YawGyroSample
+from fusion.navstate import Prior
 
 log = logging.getLogger(__name__)
 
@@ -42,17 +43,20 @@ class PipelineLike(Protocol):
     def push_wheels(self, sample: WheelSample) -> Any: ...
 
 
-def make_pipeline(cfg: Config, time_scale: TimeScale | None = None) -> PipelineLike:
+def make_pipeline(cfg: Config, time_scale: TimeScale | None = None,
+                  prior: Prior | None = None) -> PipelineLike:
     """The INS pipeline (fusion.pipeline) configured from the daemon configuration."""
     from daemon.pipeline_factory import pipeline_from_config
 
-    return pipeline_from_config(cfg, time_scale)
+    return pipeline_from_config(cfg, time_scale, prior)
 
 
-def make_core(cfg: Config, time_scale: TimeScale | None = None) -> NavCore:
-    """The core the service runs, and replay rebuilds (same configuration, same scale)."""
+def make_core(cfg: Config, time_scale: TimeScale | None = None,
+              prior: Prior | None = None) -> NavCore:
+    """The core the service runs, and replay rebuilds (same configuration, same scale, same
+    saved state to start from)."""
     ts = time_scale if time_scale is not None else TimeScale()
-    return NavCore(cfg, make_pipeline(cfg, ts),
+    return NavCore(cfg, make_pipeline(cfg, ts, prior),
                    aiding_timeout_s=ts.device_duration(AIDING_TIMEOUT_S))
 
 

@@ -44,6 +44,7 @@ from daemon.navcore import Sample, make_core
 from daemon.notify import Notifier
 from daemon.pose_outputs import PoseOutputs
 from daemon.sample_codec import sample_json
+from daemon.state_store import StateStore
 from daemon.thread_names import name_this_thread
 from daemon.timescale import TimeScale
 from fusion.measurements import Estimate, NavState, WheelSample, YawGyroSample
@@ -118,10 +119,15 @@ def make_readers(cfg: Config, raw_sink: Callable[[str, float, bytes], None] | No
     return readers
 
 
-def _pipeline_counters(pipeline: Any) -> dict[str, Any]:
+def _pipeline_status(pipeline: Any) -> dict[str, Any]:
+    """The pipeline's own health (start, per-source tests, counters, biases), or its counters
+    alone for a pipeline without one."""
+    status = getattr(pipeline, "status", None)
+    if callable(status):
+        return dict(status())
     counters = getattr(pipeline, "counters", None)
     as_dict = getattr(counters, "as_dict", None)
-    return dict(as_dict()) if callable(as_dict) else {}
+    return {"counters": dict(as_dict())} if callable(as_dict) else {}
 
 
 def _scale_clocks(readers: dict[str, Reader], scale: TimeScale) -> None:
@@ -155,7 +161,26 @@ class Service:
         self._aiding: deque[tuple[str, list[Sample]]] = deque()
         self._set_pose: queue.SimpleQueue[SetPose] = queue.SimpleQueue()
         self.dropped_batches = 0
-        self.core = make_core(cfg, self.opts.time_scale)
+        # The saved navigation state, read once: the prior of this start (and recorded, so a
+        # replay starts from it too).
+        self.state_store: StateStore | None = None
+        prior = None
+        if cfg.state.enabled:
+            st = cfg.state
+            self.state_store = StateStore(Path(st.directory), st.max_moving_age_s,
+                                          st.max_parked_age_s)
+            prior = self.state_store.read(cfg.fusion.mode,
+                                          self.opts.time_scale.device_time(time.monotonic()),
+                                          time.time())
+        self._prior_json = json.dumps(prior.state.as_dict()) if prior is not None else ""
+        self._prior_elapsed = prior.elapsed_s if prior is not None else None
+        self.core = make_core(cfg, self.opts.time_scale, prior)
+        self._snapshot: Any = None  # the fusion thread's latest, for the status thread to save
+        self._last_snapshot_t = -math.inf
+        # The pipeline's status, taken by the fusion thread (the only one that may read the
+        # filter) a few times a second, for the status thread.
+        self._pipeline_status: dict[str, Any] = _pipeline_status(self.core.pipeline)
+        self._last_pipeline_status_t = -math.inf
         self.state = NavState.INITIALIZING
         self._lock = threading.Lock()
         self._status_json = b"{}"
@@ -207,6 +232,8 @@ class Service:
                                      rc.flush_interval_s,
                                      {"config": self.config_text, "format": "aided-ins 1",
                                       "time_scale": repr(self.opts.time_scale.factor),
+                                      "prior": self._prior_json,
+                                      "prior_elapsed_s": repr(self._prior_elapsed),
                                       "pose_version": str(POSE_VERSION),
                                       "fusion_sha1": code_fingerprint()},
                                      prefix=z.prefix, time_scale=self.opts.time_scale.factor,
@@ -258,6 +285,9 @@ class Service:
         self.notifier.stopping("stopping")
         for t in self._threads:
             t.join(2.0)
+        # The state once more at stop, from this thread now the fusion thread is done.
+        self._take_snapshot(math.inf)
+        self._save_state()
         for reader in self.readers.values():
             try:
                 reader.close()
@@ -272,6 +302,24 @@ class Service:
         if self.recorder is not None:
             self.recorder.close()
         self.notifier.close()
+
+    def _take_snapshot(self, now: float) -> None:
+        """In the fusion thread (the only one that may read the filter): the pipeline's status
+        five times a second and, once a second, the state to save, for the status thread."""
+        if now - self._last_pipeline_status_t >= 0.2:
+            self._last_pipeline_status_t = now
+            self._pipeline_status = _pipeline_status(self.core.pipeline)
+        if self.state_store is None or now - self._last_snapshot_t < 1.0:
+            return
+        self._last_snapshot_t = now
+        snapshot = getattr(self.core.pipeline, "snapshot", None)
+        if callable(snapshot):
+            self._snapshot = snapshot(time.time())
+
+    def _save_state(self) -> None:
+        state, self._snapshot = self._snapshot, None
+        if state is not None and self.state_store is not None:
+            self.state_store.write(state)
 
     def _on_stall_signal(self, _signum: int, _frame: object) -> None:
         log.warning("test hook: stalling the fusion loop for %.1f s",
@@ -346,7 +394,9 @@ class Service:
                 aiding = self._aiding
                 while aiding:
                     self._process(*aiding.popleft())
-                self._judge(time.monotonic())
+                mono = time.monotonic()
+                self._judge(mono)
+                self._take_snapshot(mono)
             except Exception as exc:
                 self._fusion_error = f"{type(exc).__name__}: {exc}"
                 self._fusion_errors += 1
@@ -439,6 +489,7 @@ class Service:
         while not self.stop_event.wait(self.opts.status_period_s):
             try:
                 self.zenoh.log_rejections(time.monotonic())
+                self._save_state()
                 payload = self._make_status()
                 with self._lock:
                     self._status_json = payload
@@ -510,7 +561,11 @@ class Service:
                                      if est is not None else None),
                 "std_yaw_deg": math.degrees(est.std_yaw_rad) if est is not None else None,
             },
-            "pipeline": _pipeline_counters(self.core.pipeline),
+            "pipeline": self._pipeline_status,
+            "saved_state": ({"enabled": False} if self.state_store is None else {
+                "enabled": True, "file": str(self.state_store.path),
+                "at_start": self.state_store.read_result, "writes": self.state_store.writes,
+                "error": self.state_store.error}),
             "recording": {
                 "enabled": rec is not None,
                 "active": bool(rec is not None and rec.active),

@@ -671,7 +671,8 @@ class Initialiser:
         P[:, V0:V0 + 3] = 0.0
         for i in range(3):
             P[V0 + i, V0 + i] = fp.init_velocity_std ** 2
-        dt = prior.elapsed_s if prior.elapsed_s is not None else 0.0
+        # (Another boot: the time parked is not known on the samples' clock; an hour's worth.)
+        dt = prior.elapsed_s if prior.elapsed_s is not None else 3600.0
         P.flat[:: ekf.n + 1] += ekf.Q * min(dt, 3600.0) * np.where(
             np.arange(ekf.n) >= BG0, 1.0, 0.0)
         if heading_source == "set_pose":
