@@ -146,7 +146,8 @@ def replay_recording(paths: Iterable[Path]) -> ReplayResult:
                           else decode_sample_json(m.topic, m.data))
                 for est in core.push(sample):
                     result.estimates.append(est)
-                    result.poses.append(encode_pose(est, seq, utc_offset, frame))
+                    result.poses.append(encode_pose(est, seq, utc_offset, frame,
+                                                    core.start_words))
                     seq += 1
             elif m.topic == "/clock":
                 utc_offset = float(json.loads(m.data)["utc_offset_s"])

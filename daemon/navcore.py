@@ -117,6 +117,8 @@ class NavCore:
     _wheels: AidingHealth = field(init=False)
     _period_s: float = field(init=False)
     _next_pub_t: float = field(init=False, default=-math.inf)
+    _start_of: object = field(init=False, default=None)
+    _start_words: str = field(init=False, default="")
 
     def __post_init__(self) -> None:
         d = self.cfg.devices
@@ -172,6 +174,18 @@ class NavCore:
         counters = getattr(self.pipeline, "counters", None)
         return self.set_pose_applied + sum(int(getattr(counters, name, 0))
                                            for name in CORRECTION_COUNTERS)
+
+    @property
+    def start_words(self) -> str:
+        """How navigation started, in words, for the pose ("" before it has). The pipeline's
+        start record is replaced at each start, so its words are made once per start."""
+        info = getattr(self.pipeline, "start_info", None)
+        if info is not self._start_of:
+            self._start_of = info
+            words = getattr(info, "words", None)
+            started = bool(getattr(info, "way", ""))
+            self._start_words = str(words()) if callable(words) and started else ""
+        return self._start_words
 
     # ---- internals -------------------------------------------------------------------------
     def _note(self, h: AidingHealth, t: float, valid: bool) -> None:

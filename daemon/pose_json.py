@@ -5,7 +5,7 @@ and descriptions, is ``daemon/data/pose.schema.json`` (package data, :func:`pose
 the MCAP channel of the pose uses the same schema::
 
     {
-      "version": 2,                       # of this format (1 had no version, frames, origin)
+      "version": 3,                       # of this format (see below for 1 and 2)
       "seq": 1234,                        # publication counter since the daemon started
       "t_mono": 5123.455,                 # s, host CLOCK_MONOTONIC at which the pose is valid
       "utc": "2026-12-13T19:23:22.123456Z",  # the same instant in UTC (ISO 8601)
@@ -20,8 +20,11 @@ the MCAP channel of the pose uses the same schema::
         "ned_m": [sn, se, sd], "vel_ned_mps": [svn, sve, svd], "rpy_deg": [sr, sp, sy]
       },
       "frames": {"nav": "NED", "body": "FRD"},  # the axes of the numbers above
-      "origin": {"lat_deg": .., "lon_deg": .., "height_m": ..}  # of ned_m (WGS-84, ellipsoidal)
+      "origin": {"lat_deg": .., "lon_deg": .., "height_m": ..},  # of ned_m (WGS-84, ellipsoidal)
+      "start": "in motion at 15.0 m/s, heading from the saved state"  # how navigation started
     }
+
+Version 2 had no ``start``; version 1 neither ``version``, ``frames`` nor ``origin``.
 
 Only ``state`` says whether the pose may be used: ``lost`` means the IMU is gone and the
 numbers are the last ones kept, not a navigation solution. Floats are written with the
@@ -40,10 +43,10 @@ from typing import Any
 
 from fusion.measurements import Estimate, NavState
 
-POSE_VERSION = 2
+POSE_VERSION = 3
 POSE_SCHEMA_NAME = "aided_ins.Pose"
-# The keys version 2 added; a version-1 recording replays without them.
-_V2_KEYS = ("version", "frames", "origin")
+# The keys each version added; a recording in an older version replays without them.
+_ADDED_KEYS = {2: ("version", "frames", "origin"), 3: ("start",)}
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,8 +76,9 @@ def utc_iso(unix_s: float) -> str:
 
 
 def pose_dict(est: Estimate, seq: int, utc_offset_s: float,
-              frame: PoseFrame | None = None) -> dict[str, Any]:
-    """The pose object; ``utc_offset_s`` = UTC (unix s) minus monotonic s at publication."""
+              frame: PoseFrame | None = None, start: str = "") -> dict[str, Any]:
+    """The pose object; ``utc_offset_s`` = UTC (unix s) minus monotonic s at publication;
+    ``start``: how navigation started, in words (empty before it has)."""
     d = math.degrees
     f = frame or PoseFrame()
     obj: dict[str, Any] = {
@@ -98,16 +102,18 @@ def pose_dict(est: Estimate, seq: int, utc_offset_s: float,
         "frames": {"nav": "NED", "body": "FRD"},
         "origin": {"lat_deg": f.origin_lat_deg, "lon_deg": f.origin_lon_deg,
                    "height_m": f.origin_height_m},
+        "start": start,
     }
-    if f.version < 2:
-        for key in _V2_KEYS:
-            del obj[key]
+    for version, keys in _ADDED_KEYS.items():
+        if f.version < version:
+            for key in keys:
+                del obj[key]
     return obj
 
 
 def encode_pose(est: Estimate, seq: int, utc_offset_s: float,
-                frame: PoseFrame | None = None) -> bytes:
-    return json.dumps(pose_dict(est, seq, utc_offset_s, frame), separators=(",", ":"),
+                frame: PoseFrame | None = None, start: str = "") -> bytes:
+    return json.dumps(pose_dict(est, seq, utc_offset_s, frame, start), separators=(",", ":"),
                       allow_nan=True).encode()
 
 

@@ -50,7 +50,7 @@ class PoseOutputs:
                    imu_mounting(*cfg.devices.imu.mounting_rpy_deg))
 
     def make(self, est: Estimate, seq: int, utc_offset_s: float, corrections: int,
-             foxglove: bool = True, ros: bool = True) -> PoseForms:
+             foxglove: bool = True, ros: bool = True, start: str = "") -> PoseForms:
         """The forms of one pose; ``ros`` and ``foxglove`` False leave those out (about 0.1 ms
         of the fusion thread per pose that nobody would read). The frames are kept either
         way, so they are right when asked for."""
@@ -58,7 +58,7 @@ class PoseOutputs:
         odom_from_base = self.keeper.update(est, corrections)
         map_from_odom = self.keeper.map_from_odom
         n = self.names
-        forms = PoseForms(json=encode_pose(est, seq, utc_offset_s, self.frame), odometry=b"",
+        forms = PoseForms(json=encode_pose(est, seq, utc_offset_s, self.frame, start), odometry=b"",
                           tf=b"", stamp_ns=round(stamp_s * 1e9))
         if ros:
             forms.odometry = odometry_cdr(est, stamp_s, odom_from_base, map_from_odom, n)

@@ -441,7 +441,8 @@ class Service:
         observed = rec is not None or live is not None
         forms = self.outputs.make(est, self._seq, self._utc_offset, self.core.corrections,
                                   foxglove=observed,
-                                  ros=observed or self.cfg.zenoh.ros2.enabled)
+                                  ros=observed or self.cfg.zenoh.ros2.enabled,
+                                  start=self.core.start_words)
         self._seq += 1
         self.zenoh.publish_pose(forms.json)
         self.zenoh.publish_ros2(forms.odometry, forms.tf)

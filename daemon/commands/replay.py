@@ -19,7 +19,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="dataset directory, or a daemon recording (FILE.mcap or a "
                              "directory of them)")
     parser.add_argument("--out", type=Path, required=True, metavar="OUT",
-                        help="output directory (poses.csv and counters.json)")
+                        help="output directory (poses.csv, counters.json and status.json: "
+                             "how navigation started, each aiding source's tests, biases)")
     add_mode(parser)
     parser.add_argument("--no-mcra", action="store_true", help="fuse the raw accelerometers")
     parser.add_argument("--free", action="store_true",
@@ -73,8 +74,12 @@ def run(args: argparse.Namespace) -> int:
         write_csv(args.out / "poses.csv", POSES_COLUMNS, on_grid(poses, args.pose_rate_hz))
         (args.out / "counters.json").write_text(
             json.dumps(pipe.counters.as_dict(), indent=1) + "\n", encoding="utf-8")
+        (args.out / "status.json").write_text(
+            json.dumps(pipe.status(), indent=1, default=str) + "\n", encoding="utf-8")
     except OSError as exc:
         print(f"aided-ins replay: cannot write {args.out}: {exc}", file=sys.stderr)
         return EX_CANTCREAT
+    info = pipe.start_info
+    print(f"navigation started at t={info.t:.2f} s: {info.words()}")
     print(f"{args.out / 'poses.csv'}: {on_grid(poses, args.pose_rate_hz).shape[0]} poses")
     return 0

@@ -26,27 +26,32 @@ def test_pose_validates_against_the_shipped_schema() -> None:
     schema = pose_schema()
     jsonschema.Draft202012Validator.check_schema(schema)
     frame = PoseFrame(1.3483, 103.6831, -20.0)
-    obj = json.loads(encode_pose(_estimate(), 7, 1.8e9, frame))
+    obj = json.loads(encode_pose(_estimate(), 7, 1.8e9, frame, "in motion at 15.0 m/s, "
+                                 "heading from the saved state"))
     jsonschema.validate(obj, schema, cls=jsonschema.Draft202012Validator)
-    assert obj["version"] == 2 and next(iter(obj)) == "version"
+    assert obj["version"] == 3 and next(iter(obj)) == "version"
+    assert obj["start"].startswith("in motion")
     assert obj["frames"] == {"nav": "NED", "body": "FRD"}
     assert obj["origin"] == {"lat_deg": 1.3483, "lon_deg": 103.6831, "height_m": -20.0}
     # Every property says what it is; the height says which reference it is above.
     for name, prop in schema["properties"].items():
         assert prop.get("description"), name
     assert "ellipsoid" in schema["properties"]["height_m"]["description"]
-    # The schema catches what it should: a pose without the origin is not version 2.
+    # The schema catches what it should: a pose without the origin is not version 3.
     del obj["origin"]
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(obj, schema, cls=jsonschema.Draft202012Validator)
 
 
-def test_version_1_is_version_2_without_its_new_keys() -> None:
+def test_older_versions_are_the_newest_without_its_new_keys() -> None:
     est = _estimate()
-    v1 = json.loads(encode_pose(est, 3, 0.0, PoseFrame(version=1)))
-    v2 = json.loads(encode_pose(est, 3, 0.0, PoseFrame()))
+    v1 = json.loads(encode_pose(est, 3, 0.0, PoseFrame(version=1), "stationary"))
+    v2 = json.loads(encode_pose(est, 3, 0.0, PoseFrame(version=2), "stationary"))
+    v3 = json.loads(encode_pose(est, 3, 0.0, PoseFrame(), "stationary"))
     assert "version" not in v1 and "frames" not in v1 and "origin" not in v1
     assert {k: v for k, v in v2.items() if k not in ("version", "frames", "origin")} == v1
+    assert v2["version"] == 2 and "start" not in v2
+    assert {k: v for k, v in v3.items() if k != "start"} == {**v2, "version": 3}
 
 
 def test_schema_is_package_data() -> None:

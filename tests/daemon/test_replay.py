@@ -74,3 +74,64 @@ def test_plot_run_writes_the_paper_figures(dataset_dir: Path, tmp_path: Path) ->
         assert (tmp_path / "figs" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert main(["plot", "run", str(tmp_path / "missing"), str(dataset_dir),
                  "--out", str(tmp_path / "f2")]) == 65
+
+
+def _cut_at_speed(src: Path, dst: Path, t_cut: float) -> None:
+    """The dataset from ``t_cut`` on, cut as text from the files (not by the simulator or any
+    pipeline code): rows before ``t_cut`` dropped, the origin moved to where the truck is then
+    (a flat-earth shift, metres off at most at this distance), the heading set to its heading
+    then (a compass would give it), the alignment span removed from meta.toml."""
+    import math
+    import re
+
+    dst.mkdir()
+    truth_rows = [line.split(",") for line in (src / "truth.csv").read_text().splitlines()[1:]]
+    at = next(r for r in truth_rows if float(r[0]) >= t_cut)
+    north, east, down, heading = float(at[1]), float(at[2]), float(at[3]), float(at[9])
+    for name in ("imu.csv", "wheels.csv", "yaw_gyro.csv", "truth.csv"):
+        lines = (src / name).read_text().splitlines()
+        kept = [lines[0]]
+        for line in lines[1:]:
+            cols = line.split(",")
+            if float(cols[0]) < t_cut:
+                continue
+            if name == "truth.csv":  # about the new origin
+                cols[1:4] = [repr(float(cols[1]) - north), repr(float(cols[2]) - east),
+                             repr(float(cols[3]) - down)]
+            kept.append(",".join(cols))
+        (dst / name).write_text("\n".join(kept) + "\n")
+    meta = (src / "meta.toml").read_text()
+    lat = float(re.search(r"latitude_deg = (\S+)", meta).group(1))  # type: ignore[union-attr]
+    lon = float(re.search(r"longitude_deg = (\S+)", meta).group(1))  # type: ignore[union-attr]
+    h = float(re.search(r"height_m = (\S+)", meta).group(1))  # type: ignore[union-attr]
+    r_earth = 6_378_137.0
+    meta = re.sub(r"latitude_deg = \S+", f"latitude_deg = {lat + math.degrees(north / r_earth)!r}",
+                  meta)
+    meta = re.sub(r"longitude_deg = \S+", "longitude_deg = "
+                  f"{lon + math.degrees(east / (r_earth * math.cos(math.radians(lat))))!r}", meta)
+    meta = re.sub(r"height_m = \S+", f"height_m = {h - down!r}", meta, count=1)
+    meta = re.sub(r"initial_heading_deg = \S+", f"initial_heading_deg = {heading!r}", meta)
+    meta = re.sub(r"alignment_(start|end)_s = \S+\n", "", meta)
+    (dst / "meta.toml").write_text(meta)
+
+
+def test_a_dataset_starting_at_speed_navigates_and_says_so(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    run = simulate("ntu-loop", seed=3).dataset
+    write_dataset(tmp_path / "whole", run)
+    _cut_at_speed(tmp_path / "whole", tmp_path / "moving", 100.0)  # 7.5 m/s, heading 125 deg
+    assert "alignment" not in (tmp_path / "moving" / "meta.toml").read_text()
+    assert main(["replay", str(tmp_path / "moving"), "--out", str(tmp_path / "out"),
+                 "--mode", "extended", "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "in motion at 7." in printed, printed
+    status = json.loads((tmp_path / "out" / "status.json").read_text())
+    assert status["start"]["way"] == "in-motion"
+    poses = read_csv(tmp_path / "out" / "poses.csv", POSES_COLUMNS)
+    truth = read_csv(tmp_path / "moving" / "truth.csv", POSES_COLUMNS[:10])
+    assert poses[0, 0] < 101.0  # navigating within a second of the data
+    from fusion.metrics import consistency
+
+    m = compute_metrics(poses, truth)
+    assert m.mean_abs_north_m < 1.0 and m.mean_abs_east_m < 1.0, m
+    assert min(consistency(poses, truth).values()) >= 0.99
