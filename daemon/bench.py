@@ -7,7 +7,14 @@ status and compares the poses with the simulator's truth (:mod:`fusion.metrics`)
 
 Order: the daemon first; once it says it is up (its liveliness token) the fakes start, all
 on one schedule that puts simulator time 0 at a shared host instant, the epoch (a fake that
-gets going late starts where the schedule is, like a device that was already running).
+gets going late starts where the schedule is, like a device that was already running). With
+``daemon_delay_s`` the fakes start first and the daemon that much simulator time later, like
+a daemon that comes up after the truck has been switched on; :meth:`Bench.kill_daemon` and
+:meth:`Bench.start_daemon` kill it (SIGKILL, as a crash) and start it again mid-run, where it
+finds the state it saved.
+
+Accuracy: :func:`verdict` holds the results to a stated bound (:data:`BOUND`), the one the
+demo and the end-to-end tests exit on.
 
 Time: the fakes run ``speed`` times faster than real time; the daemon is told the same factor
 (``aided-ins run --bench-time-scale``, :class:`daemon.timescale.TimeScale`), and its sample
@@ -78,6 +85,8 @@ class BenchOptions:
     # Alignment the daemon is told to do (simulator s); None: the scenario's stationary span.
     alignment_s: float | None = None
     extra_env: dict[str, str] = field(default_factory=dict)  # e.g. NOTIFY_SOCKET
+    # The daemon starts this many simulator seconds after the fakes (0: before them).
+    daemon_delay_s: float = 0.0
     daemon_args: list[str] = field(default_factory=list)  # more `aided-ins run` options
 
 
@@ -179,17 +188,43 @@ class Bench:
 
             self._router = open_session("router", listen=[self.router_endpoint])
         try:
-            self.start_daemon()
             self.subscribe()
-            self.wait_daemon_up(timeout_s)
-            self.start_fakes()
+            if self.opts.daemon_delay_s > 0.0:
+                self.start_fakes()
+                self.sleep_until(self.opts.daemon_delay_s)
+                self.start_daemon()
+                self.wait_daemon_up(timeout_s)
+            else:
+                self.start_daemon()
+                self.wait_daemon_up(timeout_s)
+                self.start_fakes()
         except BaseException:
             self.stop()
             raise
 
+    def sim_now(self) -> float:
+        """Simulator time now (the fakes' schedule; NaN before they start)."""
+        return (time.monotonic() - self.epoch) * self.opts.speed
+
+    def sleep_until(self, t_sim: float) -> None:
+        """Until the fakes' schedule reaches simulator time ``t_sim``."""
+        delay = self.epoch + t_sim / self.opts.speed - time.monotonic()
+        if delay > 0.0:
+            time.sleep(delay)
+
+    def kill_daemon(self, sig: int = signal.SIGKILL) -> int | None:
+        """Kill the daemon (a crash: SIGKILL leaves it no time to save or clean up); its exit
+        status, the negative signal number."""
+        d = self.daemon
+        if d is None:
+            return None
+        if d.poll() is None:
+            d.send_signal(sig)
+        return d.wait(15)
+
     def wait_daemon_up(self, timeout_s: float = 60.0) -> None:
         """Until the daemon's liveliness token is there (RuntimeError if it never comes)."""
-        if not self.wait_for(lambda: self.daemon_alive(), timeout_s):
+        if not self.wait_for(self.daemon_alive, timeout_s):
             raise RuntimeError(f"daemon did not come up; see {self.daemon_log}\n"
                                + self.daemon_log.read_text()[-2000:])
 
@@ -397,6 +432,54 @@ class Bench:
         if self._tmp is not None:
             self._tmp.cleanup()
             self._tmp = None
+
+
+@dataclass(frozen=True, slots=True)
+class AccuracyBound:
+    """What a bench run must reach to pass (the demo's exit status, the e2e tests)."""
+
+    # Final and RMS horizontal error: at most this share of the distance travelled, plus a
+    # floor for short runs (the paper's extended results are well under 0.1 %).
+    percent_of_distance: float = 0.5
+    floor_m: float = 1.0
+    # The published sigma is a promise: the worst component's error inside 3 sigma this share
+    # of the time, from the first navigating pose.
+    inside_3sigma: tuple[tuple[str, float], ...] = (("extended", 0.99), ("paper", 0.95))
+
+    def limit_m(self, distance_m: float) -> float:
+        return self.floor_m + self.percent_of_distance / 100.0 * distance_m
+
+    def consistency_needed(self, mode: str) -> float:
+        return dict(self.inside_3sigma)[mode]
+
+    def describe(self, mode: str) -> str:
+        return (f"final and RMS horizontal error <= {self.floor_m:g} m + "
+                f"{self.percent_of_distance:g} % of the distance; errors inside 3 sigma >= "
+                f"{100 * self.consistency_needed(mode):g} % of the time ({mode} mode)")
+
+
+BOUND = AccuracyBound()
+
+
+def verdict(bench: Bench, values: dict[str, float], bound: AccuracyBound = BOUND
+            ) -> tuple[float, list[str]]:
+    """The share of time inside 3 sigma (worst component) and what fails ``bound``
+    (empty: the run passes)."""
+    from fusion.metrics import consistency
+
+    rows = bench.pose_rows()
+    rows = rows[np.argsort(rows[:, 0], kind="stable")]
+    inside = min(consistency(rows, bench.truth).values())
+    limit = bound.limit_m(values["distance_m"])
+    failures = [f"{label} {values[key]:.2f} m > {limit:.2f} m"
+                for key, label in (("final_horizontal_m", "final horizontal error"),
+                                   ("rms_horizontal_m", "RMS horizontal error"))
+                if not values[key] <= limit]
+    needed = bound.consistency_needed(bench.opts.mode)
+    if not inside >= needed:
+        failures.append(f"errors inside 3 sigma {100 * inside:.1f} % of the time < "
+                        f"{100 * needed:g} %")
+    return inside, failures
 
 
 def write_results(bench: Bench, out: Path) -> dict[str, float]:

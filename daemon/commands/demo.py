@@ -6,6 +6,10 @@ process on their ports; this command subscribes over zenoh, shows progress and s
 and at the end prints the accuracy of the published poses against the simulator's truth and
 writes the figures. ``--speed`` runs the devices faster than real time (default 4: the 5-minute
 loop takes about 75 s).
+
+The run must meet :data:`daemon.bench.BOUND` (horizontal error against the distance, errors
+inside the published 3 sigma); a run that does not exits 1 with the reason, so the demo is a
+check, not only a show.
 """
 
 from __future__ import annotations
@@ -18,6 +22,8 @@ from pathlib import Path
 
 from daemon.cli_types import add_duration, add_mode, add_seed, number
 from daemon.exit_codes import EX_DATAERR, EX_SOFTWARE
+
+EX_INACCURATE = 1  # the run did not meet its accuracy bound
 
 NAME = "demo"
 HELP = "run the bench: simulated truck -> fake devices -> daemon -> zenoh -> accuracy vs truth"
@@ -38,18 +44,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("aided-ins-demo"),
                         help="results: poses.csv, truth.csv, metrics.json, figures, logs "
                              "(default ./aided-ins-demo)")
+    parser.add_argument("--daemon-delay-s", type=number(0.0), default=0.0, metavar="S",
+                        help="start the daemon S simulator seconds after the fakes (a daemon "
+                             "that comes up late; default 0: before them)")
     parser.add_argument("--quiet", action="store_true", help="no live progress")
 
 
 def run(args: argparse.Namespace) -> int:
-    from daemon.bench import Bench, BenchOptions, write_results
+    from daemon.bench import BOUND, Bench, BenchOptions, verdict, write_results
     from daemon.commands.evaluate import LABELS
     from daemon.progress import Progress
 
     work = args.out / "bench"
     opts = BenchOptions(scenario=args.scenario, seed=args.seed, speed=args.speed,
                         duration_s=args.duration, pose_rate_hz=args.pose_rate_hz, mode=args.mode,
-                        mcra=not args.no_mcra, workdir=work)
+                        mcra=not args.no_mcra, workdir=work,
+                        daemon_delay_s=args.daemon_delay_s)
     bench = Bench(opts)
     print(f"aided-ins demo: {args.scenario} seed {args.seed} at x{args.speed:g}; "
           f"working in {work}", file=sys.stderr)
@@ -67,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
             poses = bench.poses[-1:] if bench.poses else []
             status = bench.latest_status() or {}
             words = status.get("words", "starting")
-            t_sim = (time.monotonic() - bench.epoch) * args.speed
+            t_sim = bench.sim_now()
             extra = words
             if poses:
                 import json
@@ -90,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
         rc = bench.stop()
     try:
         values = write_results(bench, args.out)
+        inside, failures = verdict(bench, values)
     except (RuntimeError, ValueError) as exc:
         print(f"aided-ins demo: no result: {exc}; see {bench.daemon_log}", file=sys.stderr)
         return EX_DATAERR
@@ -100,10 +111,16 @@ def run(args: argparse.Namespace) -> int:
           f"{', no MCRA' if args.no_mcra else ', MCRA'}):")
     for key, label in LABELS.items():
         print(f"  {label:<30} {values[key]:12.4f}")
+    print(f"  {'time inside 3 sigma (%)':<30} {100 * inside:12.4f}")
     print(f"figures: {args.out / 'trajectory.png'}, {args.out / 'errors.png'}; "
           f"recording: {bench.recordings}")
     if rc != 0:
         print(f"aided-ins demo: the daemon exited with status {rc}; see {bench.daemon_log}",
               file=sys.stderr)
         return EX_SOFTWARE
+    if failures:
+        print(f"aided-ins demo: FAILED its bound ({BOUND.describe(args.mode)}): "
+              f"{'; '.join(failures)}", file=sys.stderr)
+        return EX_INACCURATE
+    print(f"within the bound: {BOUND.describe(args.mode)}")
     return 0
