@@ -17,7 +17,8 @@ NAME = "simulate"
 HELP = "simulate a truck run (ground truth and sensor data with errors) into a dataset directory"
 
 # fusion.sim.SCENARIOS, repeated so that `--help` need not import numpy (a test compares).
-_SCENARIOS = ("ntu-loop", "stationary", "straight", "figure-eight")
+_SCENARIOS = ("ntu-loop", "stationary", "straight", "figure-eight", "moving-start",
+              "stop-and-go")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

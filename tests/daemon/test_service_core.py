@@ -40,7 +40,9 @@ def _run(core: NavCore, seconds: float, *, yaw: str = "ok", wheels: str = "ok",
 def test_states_align_navigate_degrade_recover() -> None:
     core = NavCore(_cfg(), make_pipeline(_cfg()))
     trace = _run(core, 4.0)
-    assert trace[10][1] is NavState.ALIGNING
+    # Initializing until the rest detector has judged its first one-second block, then aligning.
+    assert trace[10][1] is NavState.INITIALIZING
+    assert trace[300][1] is NavState.ALIGNING
     assert trace[-1][1] is NavState.NAVIGATING
     trace = _run(core, 1.5, wheels="silent", t0=104.0)
     assert trace[-1][1] is NavState.DEGRADED and trace[-1][2] == {"wheels": "silent"}
@@ -65,8 +67,12 @@ def test_publication_rate_is_decimated_on_a_grid() -> None:
     assert times, "nothing published"
     span = times[-1] - times[0]
     assert abs((len(times) - 1) / span - 50.0) < 0.5
-    steps = {round(b - a, 6) for a, b in itertools.pairwise(times)}
+    # The first pose goes out at once (navigation starts when the data say so), the rest on
+    # the 50 Hz grid.
+    steps = {round(b - a, 6) for a, b in itertools.pairwise(times[1:])}
     assert steps == {0.02}
+    assert 0.0 < times[1] - times[0] <= 0.02
+    assert abs(times[1] / 0.02 - round(times[1] / 0.02)) < 1e-6
 
 
 def test_same_input_same_output() -> None:
