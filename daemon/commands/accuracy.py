@@ -118,14 +118,40 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_row(table: str, row: str, mode: str, seed: int) -> tuple[Any, Any, dict[str, int]]:
+    """One row of the scenarios or faults table for one seed and mode: (poses, truth,
+    counters). The tests that hold every scenario to its 3 sigma call this too."""
+    from fusion.pipeline import PipelineConfig
+    from fusion.replay import replay
+    from fusion.sim import SensorErrors, SlipEpisode, cut, simulate
+    from fusion.sim_faults import Fault, apply, fault_time, slip_episodes
+    from fusion.sim_restart import RESTARTS, replay_with_restart
+
+    if table == "scenarios" and row in RESTARTS:
+        scenario, kill_s = RESTARTS[row]
+        sim = simulate(scenario, seed)
+        cfg = PipelineConfig.from_meta(sim.dataset.meta, mode)
+        poses, _, second = replay_with_restart(sim, cfg, kill_s, RESTART_DOWN_S)
+        return poses, sim.dataset.truth, second.counters.as_dict()
+    if table == "scenarios":
+        sim = simulate("ntu-loop" if row == "late-daemon" else row, seed)
+        ds = cut(sim, LATE_DAEMON_S).dataset if row == "late-daemon" else sim.dataset
+    else:
+        fault = Fault(row, fault_time("ntu-loop", row))
+        errors = SensorErrors(slip_episodes=tuple(SlipEpisode(*e)
+                                                  for e in slip_episodes(fault)))
+        ds = apply(simulate("ntu-loop", seed, errors).dataset, fault)
+    poses, pipe = replay(ds, PipelineConfig.from_meta(ds.meta, mode))
+    return poses, ds.truth, pipe.counters.as_dict()
+
+
 def _table(table: str, args: argparse.Namespace, tick: Any
            ) -> dict[str, list[dict[str, float]]]:
     from fusion.metrics import compute_metrics, consistency
     from fusion.pipeline import PipelineConfig
     from fusion.replay import replay
-    from fusion.sim import SensorErrors, SlipEpisode, cut, simulate
-    from fusion.sim_faults import FAULTS, Fault, apply, fault_time, slip_episodes
-    from fusion.sim_restart import RESTARTS, replay_with_restart
+    from fusion.sim import simulate
+    from fusion.sim_faults import FAULTS
 
     out: dict[str, list[dict[str, float]]] = {}
     for seed in range(args.seeds):
@@ -142,29 +168,9 @@ def _table(table: str, args: argparse.Namespace, tick: Any
         rows = SCENARIO_ROWS if table == "scenarios" else FAULTS
         for row in rows:
             for mode in ("extended", "paper"):
-                label = f"{row}, {mode}"
-                if table == "scenarios" and row in RESTARTS:
-                    scenario, kill_s = RESTARTS[row]
-                    sim = simulate(scenario, seed)
-                    cfg = PipelineConfig.from_meta(sim.dataset.meta, mode)
-                    poses, _, second = replay_with_restart(sim, cfg, kill_s, RESTART_DOWN_S)
-                    counters = second.counters.as_dict()
-                    truth = sim.dataset.truth
-                else:
-                    if table == "scenarios":
-                        sim = simulate("ntu-loop" if row == "late-daemon" else row, seed)
-                        ds = cut(sim, LATE_DAEMON_S).dataset if row == "late-daemon" \
-                            else sim.dataset
-                    else:
-                        fault = Fault(row, fault_time("ntu-loop", row))
-                        errors = SensorErrors(slip_episodes=tuple(
-                            SlipEpisode(*e) for e in slip_episodes(fault)))
-                        ds = apply(simulate("ntu-loop", seed, errors).dataset, fault)
-                    poses, pipe = replay(ds, PipelineConfig.from_meta(ds.meta, mode))
-                    counters = pipe.counters.as_dict()
-                    truth = ds.truth
+                poses, truth, counters = run_row(table, row, mode, seed)
                 assert truth is not None
-                out.setdefault(label, []).append(run_figures(poses, truth, counters))
+                out.setdefault(f"{row}, {mode}", []).append(run_figures(poses, truth, counters))
                 tick()
     return out
 
