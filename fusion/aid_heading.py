@@ -11,6 +11,11 @@ random walk and its datasheet bias), and that is its R.
 A KVH sample that disagrees with the IMU's z gyro over the same interval by more than their
 noise and biases allow is no measurement (a corrupted line that still parsed): it is rejected
 before it reaches the integral (:meth:`KvhHeading.plausible`).
+
+Compiled with mypyc at install (``setup.py``): its classes cannot be subclassed or given new
+attributes from interpreted code, and replacing one of its functions at run time (a test's
+monkeypatch) does not change the compiled modules that call it. Edited, it runs interpreted
+until the next install (``fusion/__init__.py``).
 """
 
 from __future__ import annotations

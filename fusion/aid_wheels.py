@@ -14,6 +14,11 @@ the body frame).
 The extended mode observes more of the error state through the same velocity: the attitude
 error turns the INS velocity (``-Cᵀ [v×] φ``), the odometer scale factor scales the wheel speed
 (``-V δs``), and the lever arm from the road contact to the IMU takes the body rates.
+
+Compiled with mypyc at install (``setup.py``): its classes cannot be subclassed or given new
+attributes from interpreted code, and replacing one of its functions at run time (a test's
+monkeypatch) does not change the compiled modules that call it. Edited, it runs interpreted
+until the next install (``fusion/__init__.py``).
 """
 
 from __future__ import annotations

@@ -6,6 +6,11 @@ KVH's, or the IMU's z gyro's while starting) give the displacement in NED at a g
 ``d = Σ V (cos ψ cos β, sin ψ cos β, -sin β) Δt``. Its errors grow with the distance: the
 odometer scale (``scale_std`` relative) along track, the heading error across it, the pitch
 error vertically; :meth:`DeadReckoning.variance` says how much.
+
+Compiled with mypyc at install (``setup.py``): its classes cannot be subclassed or given new
+attributes from interpreted code, and replacing one of its functions at run time (a test's
+monkeypatch) does not change the compiled modules that call it. Edited, it runs interpreted
+until the next install (``fusion/__init__.py``).
 """
 
 from __future__ import annotations

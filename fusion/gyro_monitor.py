@@ -8,6 +8,11 @@ truck stood still, the last detection), must integrate to the same angle within 
 noise over the window and the bias uncertainty at the reference, grown by the datasheet drift
 since. A difference beyond five sigma is a step of ``difference / window`` in one of them: the
 filter cannot tell which, so it makes its heading and both biases that much less certain.
+
+Compiled with mypyc at install (``setup.py``): its classes cannot be subclassed or given new
+attributes from interpreted code, and replacing one of its functions at run time (a test's
+monkeypatch) does not change the compiled modules that call it. Edited, it runs interpreted
+until the next install (``fusion/__init__.py``).
 """
 
 from __future__ import annotations

@@ -19,6 +19,11 @@ Recovery, documented here and counted in ``Counters.resets``:
   by the rejected innovations, so the next updates are accepted;
 - an **IMU gap** longer than ``max_gap_s`` is bridged by dead reckoning with the wheels and the
   KVH (``fusion.navfilter``), with the covariance grown by what that cannot know.
+
+Compiled with mypyc at install (``setup.py``): its classes cannot be subclassed or given new
+attributes from interpreted code, and replacing one of its functions at run time (a test's
+monkeypatch) does not change the compiled modules that call it. Edited, it runs interpreted
+until the next install (``fusion/__init__.py``).
 """
 
 from __future__ import annotations

@@ -9,6 +9,11 @@ update tests and fuses each source on its own (:mod:`fusion.aid_wheels`,
 :mod:`fusion.aid_heading`, :mod:`fusion.aid_zupt`), feeds the estimated errors back (the error
 state is zero again) and lets :mod:`fusion.integrity`'s rules reset what stays rejected. An
 IMU outage is bridged by dead reckoning (:meth:`bridge`).
+
+Compiled with mypyc at install (``setup.py``): its classes cannot be subclassed or given new
+attributes from interpreted code, and replacing one of its functions at run time (a test's
+monkeypatch) does not change the compiled modules that call it. Edited, it runs interpreted
+until the next install (``fusion/__init__.py``).
 """
 
 from __future__ import annotations

@@ -21,6 +21,11 @@ Three ways in, chosen from what the samples show, never from an assumption they 
 
 The initial heading comes from, in order: a ``set_pose``, a restored state, the configuration.
 :attr:`Initialiser.info` says which way was taken and how good it was.
+
+Compiled with mypyc at install (``setup.py``): its classes cannot be subclassed or given new
+attributes from interpreted code, and replacing one of its functions at run time (a test's
+monkeypatch) does not change the compiled modules that call it. Edited, it runs interpreted
+until the next install (``fusion/__init__.py``).
 """
 
 from __future__ import annotations

@@ -136,3 +136,9 @@ def test_the_replay_command_works_after_an_edit_and_says_it_runs_interpreted(
         assert done.returncode == 0, done.stderr
         assert "fusion runs interpreted" in done.stderr, done.stderr
     assert (out / "poses.csv").stat().st_size > 100_000
+
+
+def test_each_compiled_module_says_so_and_what_that_rules_out() -> None:
+    for name in _setup_list():
+        doc = ast.get_docstring(ast.parse((ROOT / "fusion" / f"{name}.py").read_text())) or ""
+        assert "Compiled with mypyc" in doc and "subclassed" in doc, name
