@@ -115,8 +115,8 @@ class NavCore:
     set_pose_applied: int = 0
     _yaw: AidingHealth = field(init=False)
     _wheels: AidingHealth = field(init=False)
-    _period_s: float = field(init=False)
-    _next_pub_t: float = field(init=False, default=-math.inf)
+    _rate_hz: float = field(init=False)
+    _pub_tick: float = field(init=False, default=-math.inf)
     _start_of: object = field(init=False, default=None)
     _start_words: str = field(init=False, default="")
 
@@ -124,8 +124,7 @@ class NavCore:
         d = self.cfg.devices
         self._yaw = AidingHealth("yaw_gyro", d.yaw_gyro.enabled, self.aiding_timeout_s)
         self._wheels = AidingHealth("wheels", d.wheels.enabled, self.aiding_timeout_s)
-        rate = self.cfg.zenoh.pose_rate_hz
-        self._period_s = 1.0 / rate if rate > 0 else 0.0
+        self._rate_hz = self.cfg.zenoh.pose_rate_hz
 
     # ---- inputs ----------------------------------------------------------------------------
     def push(self, sample: Sample) -> list[Estimate]:
@@ -209,9 +208,13 @@ class NavCore:
                 problems[h.name] = p
         self.problems = problems
         out = self._publishable(_estimates(self.pipeline.push_imu(sample)))
-        if not out and self.last_estimate is None:
-            # Nothing published yet: the pipeline's own state (initializing, aligning).
-            self.state = NavState(getattr(self.pipeline, "state", NavState.INITIALIZING))
+        if not out:
+            # Between poses (the pipeline makes them on the publication grid only), or none
+            # yet: the state as of this sample, from the pipeline's and the aiding's.
+            state = NavState(getattr(self.pipeline, "state", NavState.INITIALIZING))
+            if state is NavState.NAVIGATING and self.problems:
+                state = NavState.DEGRADED
+            self.state = state
         return out
 
     def _publishable(self, estimates: list[Estimate]) -> list[Estimate]:
@@ -228,11 +231,15 @@ class NavCore:
                 est = replace(est, state=state)
             self.state = state
             self.last_estimate = est
-            if self._period_s == 0.0 or est.t >= self._next_pub_t - 1e-9:
-                # Keep a fixed grid so the rate does not creep with sample jitter.
-                if self._period_s:
-                    grid = math.floor(est.t / self._period_s + 1e-6) + 1
-                    self._next_pub_t = grid * self._period_s
-                out.append(est)
+            rate = self._rate_hz
+            if rate > 0.0:
+                # The first estimate in each tick of a fixed grid, so the rate does not creep
+                # with sample jitter (the pipeline makes only those: fusion.replay.on_grid's
+                # rule, also here for a pipeline that makes more).
+                tick = float(math.floor(est.t * rate + 1e-6))
+                if tick == self._pub_tick:
+                    continue
+                self._pub_tick = tick
+            out.append(est)
         self.counters.published += len(out)
         return out

@@ -30,6 +30,7 @@ def pipeline_from_config(cfg: Config, time_scale: TimeScale | None = None,
         imu_rate_hz=cfg.sensors.imu_rate_hz,
         mcra=cfg.fusion.noise_reduction == "mcra",
         mcra_params=cfg.fusion.mcra,
+        pose_rate_hz=cfg.zenoh.pose_rate_hz,
     )
     if time_scale is not None:
         pc.reorder_window_s = time_scale.device_duration(pc.reorder_window_s)

@@ -82,6 +82,7 @@ class Pipeline:
         self._k = -1  # raw index of the last accepted IMU sample
         self._since_rebase = 0
         self._nominal_dt = 1.0 / config.imu_rate_hz
+        self._pose_tick = -math.inf  # the grid tick of the last pose made
         # The newest encoder counters (saved with the state, to carry it over a restart).
         self._ticks = (-1, -1, 0)
         # The last plausible wheel sample (t, left, right), and one tick as a sample's speed.
@@ -385,6 +386,14 @@ class Pipeline:
     def _publish(self, k: int, t: float) -> Pose | None:
         f = self.filter
         assert f is not None
+        rate = self.config.pose_rate_hz
+        if rate > 0.0:
+            # The same rule as fusion.replay.on_grid and the daemon's publication grid.
+            tick = float(math.floor(t * rate + 1e-6))
+            if tick == self._pose_tick:
+                self.predictor.track(k)
+                return None
+            self._pose_tick = tick
         if not self.predictor.publish(k, t):
             # The state is no longer a number: nothing of it can be kept. Start again.
             self.counters.nonfinite_estimates += 1

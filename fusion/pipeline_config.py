@@ -37,6 +37,10 @@ class PipelineConfig:
     mcra: bool = True
     mcra_params: McraParams = field(default_factory=McraParams)
     free: bool = False  # free-running INS after alignment (no aiding at all)
+    # Poses made per second: the first sample at or after each tick of a fixed grid, as the
+    # daemon publishes them (0: a pose at every IMU sample). Between ticks the predictor only
+    # keeps what it needs, no pose is built.
+    pose_rate_hz: float = 0.0
     reorder_window_s: float = 0.05
     # Covariance propagated every ``cov_every`` IMU samples; the aiding sources tested and
     # fused ``update_rate_hz`` times a second (filter time).

@@ -191,6 +191,10 @@ class OutputPredictor:
         self._gap_end_t = 0.0
         self._base_j = -1
         self.blind = False
+        # What track() found for the sample publish() turns into a pose.
+        self._d = self._dn = self._de = self._dd = 0.0
+        self._qw, self._qx, self._qy, self._qz = 1.0, 0.0, 0.0, 0.0
+        self._roll = self._pitch = 0.0
 
     def start(self, k: int, t: float) -> None:
         """Navigation starts at raw sample ``k``: nothing is integrated yet."""
@@ -299,9 +303,10 @@ class OutputPredictor:
         # Earth rate in the pre-integration frame (Mᵀ ω_ie), removed from the raw gyros.
         b.ex, b.ey, b.ez = m00 * wn + m20 * wd, m01 * wn + m21 * wd, m02 * wn + m22 * wd
 
-    def publish(self, k: int, t: float) -> bool:
-        """The pose at raw sample ``k`` into :attr:`pose`; False (and the pose kept) if it is
-        not finite."""
+    def track(self, k: int) -> None:
+        """The prediction at raw sample ``k`` into the published ring (what a re-base compares
+        with the filter once it gets there), without a pose: every sample needs it, only the
+        samples on the publication grid need the pose (:meth:`publish`)."""
         b = self._base
         ent = self._ring[k % self.size]
         pj = b.pre
@@ -325,6 +330,24 @@ class OutputPredictor:
         ovd = vd + m20 * du0 + m21 * du1 + m22 * du2 + b.g * d - (an * de - ae * dn)
         qw, qx, qy, qz = quat_mul(b.bw, b.bx, b.by, b.bz, ent.qw, ent.qx, ent.qy, ent.qz)
         roll, pitch, yaw = quat_euler(qw, qx, qy, qz)
+        pub = self._pub_ring[k % self.size]
+        pub.k, pub.n, pub.e, pub.d, pub.vn, pub.ve, pub.vd, pub.yaw = (
+            k, b.pn + dn, b.pe + de, b.pd + dd, ovn, ove, ovd, yaw)
+        self._d, self._dn, self._de, self._dd = d, dn, de, dd
+        self._qw, self._qx, self._qy, self._qz = qw, qx, qy, qz
+        self._roll, self._pitch = roll, pitch
+
+    def publish(self, k: int, t: float) -> bool:
+        """The pose at raw sample ``k`` into :attr:`pose`; False (and the pose kept) if it is
+        not finite."""
+        self.track(k)
+        b = self._base
+        pub = self._pub_ring[k % self.size]
+        d, dn, de, dd = self._d, self._dn, self._de, self._dd
+        hd2 = 0.5 * d * d
+        ovn, ove, ovd, yaw = pub.vn, pub.ve, pub.vd, pub.yaw
+        qw, qx, qy, qz = self._qw, self._qx, self._qy, self._qz
+        roll, pitch = self._roll, self._pitch
         s = self._std
         s0, s1, s3, s4 = s[0], s[1], s[3], s[4]
         # Turning over the horizon uncovers the accelerometer-bias/tilt ambiguity that the
@@ -349,7 +372,7 @@ class OutputPredictor:
             s8 = math.sqrt(s[8] * s[8] + min(math.pi, a / speed * gap) ** 2)
         else:
             s2, s5, s8 = s[2], s[5], s[8]
-        n, e, down = b.pn + dn, b.pe + de, b.pd + dd
+        n, e, down = pub.n, pub.e, pub.d
         new = Pose()
         new.t, new.north_m, new.east_m, new.down_m = t, n, e, down
         new.vn, new.ve, new.vd = ovn, ove, ovd
@@ -364,10 +387,8 @@ class OutputPredictor:
         new.rate_x_rad_s, new.rate_y_rad_s, new.rate_z_rad_s = self._wx, self._wy, self._wz
         new.std_rate_rad_s = self._rate_std
         if not new.is_finite():
+            pub.k = -1  # not what was published
             return False
         self.pose = new
         self.published = True
-        pub = self._pub_ring[k % self.size]
-        pub.k, pub.n, pub.e, pub.d, pub.vn, pub.ve, pub.vd, pub.yaw = (
-            k, n, e, down, ovn, ove, ovd, yaw)
         return True

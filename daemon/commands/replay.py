@@ -43,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
     from daemon.progress import Progress
     from fusion.dataset import POSES_COLUMNS
     from fusion.pipeline import PipelineConfig
-    from fusion.replay import on_grid, replay
+    from fusion.replay import replay
 
     try:
         dataset = read_dataset(args.dataset, truth=False)
@@ -53,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         config = PipelineConfig.from_meta(dataset.meta, args.mode, mcra=not args.no_mcra,
                                           free=args.free)
+        config.pose_rate_hz = args.pose_rate_hz  # only the poses written are made
     except ValueError as exc:  # a rule of the pipeline's that meta.toml's checks do not have
         print(f"aided-ins replay: {args.dataset / 'meta.toml'}: {exc}", file=sys.stderr)
         return EX_DATAERR
@@ -71,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
         return EX_DATAERR
     try:
         args.out.mkdir(parents=True, exist_ok=True)
-        write_csv(args.out / "poses.csv", POSES_COLUMNS, on_grid(poses, args.pose_rate_hz))
+        write_csv(args.out / "poses.csv", POSES_COLUMNS, poses)
         (args.out / "counters.json").write_text(
             json.dumps(pipe.counters.as_dict(), indent=1) + "\n", encoding="utf-8")
         (args.out / "status.json").write_text(
@@ -81,5 +82,5 @@ def run(args: argparse.Namespace) -> int:
         return EX_CANTCREAT
     info = pipe.start_info
     print(f"navigation started at t={info.t:.2f} s: {info.words()}")
-    print(f"{args.out / 'poses.csv'}: {on_grid(poses, args.pose_rate_hz).shape[0]} poses")
+    print(f"{args.out / 'poses.csv'}: {poses.shape[0]} poses")
     return 0

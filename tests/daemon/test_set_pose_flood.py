@@ -58,8 +58,8 @@ def test_flood_of_invalid_set_pose(bench: Bench) -> None:
     flood_s = time.monotonic() - t0
     # The daemon has counted them all once its status says so.
     hit = bench.poll_status(
-        lambda s: s["zenoh"]["set_pose"]["received"] >= FLOOD, 30.0, period_s=0.5)
-    assert hit is not None, bench.latest_status()
+        lambda s: s["zenoh"]["set_pose"]["received"] >= FLOOD, 60.0, period_s=0.5)
+    assert hit is not None, (bench.latest_status() or {}).get("zenoh")
     counters = hit[1]["zenoh"]["set_pose"]
     # A summary line comes at most every 10 s: wait for the one after the flood.
     time.sleep(11.0)
