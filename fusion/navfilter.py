@@ -558,7 +558,15 @@ class NavFilter:
         P[A0 + 1, A0 + 1] = old_tilt * nav_block[A0 + 1, A0 + 1] + tilt_var
         P[A0 + 2, A0 + 2] = heading_var
         if self.extended:
-            P[EK, A0 + 2] = P[A0 + 2, EK] = -min(heading_var, float(P[EK, EK]))
+            # The heading came over the outage from the KVH, so its error is the KVH heading
+            # state's (opposite sign) plus what the dead reckoning added on its own: written
+            # as that combination, with every correlation of the KVH state's carried along,
+            # the covariance stays positive semi-definite (a cross term set alone did not,
+            # once the KVH state was correlated with its bias).
+            ek = P[EK, :].copy()
+            P[A0 + 2, :] = -ek
+            P[:, A0 + 2] = -ek
+            P[A0 + 2, A0 + 2] = max(heading_var, float(ek[EK]))
             P.flat[:: ekf.n + 1] += ekf.Q * gap
         if speed is not None:
             self._velocity_from_wheels(t_end)

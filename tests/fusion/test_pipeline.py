@@ -336,3 +336,30 @@ def test_wheel_frames_between_imu_samples_are_not_gated(short: Dataset) -> None:
         _, pipe = replay(moved, PipelineConfig.from_meta(moved.meta, "extended", mcra=False))
         assert pipe.counters.updates > 400
         assert pipe.counters.updates_gated <= 2, shift_s
+
+
+@pytest.fixture(scope="module")
+def loop2() -> Dataset:
+    return simulate("ntu-loop", 2).dataset
+
+
+@pytest.mark.parametrize("offset_s, gap_s", [(-0.0009, 5.03), (0.0, 5.03), (0.0009, 3.0),
+                                             (-0.002, 3.0)])
+def test_an_outage_bridged_keeps_the_covariance_a_covariance(loop2: Dataset, offset_s: float,
+                                                             gap_s: float) -> None:
+    """The bench found it: the IMU's stamps a millisecond before the aiding's (what a reader's
+    latency estimate gives) and an outage at 110 s left a covariance with a negative
+    eigenvalue after the bridge, which grew until the heading's variance went negative and
+    its error left 3 sigma for a minute. The IMU rows are shifted and cut here, as a device
+    and its reader would leave them."""
+    from fusion.metrics import consistency
+
+    imu = loop2.imu.copy()
+    imu[:, 0] += offset_s
+    imu = imu[~((imu[:, 0] > 110.0) & (imu[:, 0] < 110.0 + gap_s))]
+    poses, pipe = replay(replace(loop2, imu=imu),
+                         PipelineConfig.from_meta(loop2.meta, "extended", True))
+    assert loop2.truth is not None and pipe.filter is not None
+    assert pipe.counters.gaps_bridged == 1
+    assert np.linalg.eigvalsh(pipe.filter.ekf.P).min() > -1e-12
+    assert min(consistency(poses, loop2.truth).values()) >= 0.99
