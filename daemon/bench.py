@@ -110,7 +110,10 @@ class Bench:
             self.dir.mkdir(parents=True, exist_ok=True)
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.router_endpoint = f"tcp/127.0.0.1:{free_port()}"
+        # Where each fake puts its pty, and where the daemon is told to read it: the same,
+        # unless a test puts something of its own between them (a proxy that damages a line).
         self.links = {d: str(self.dir / d) for d in DEVICES}
+        self.daemon_links = dict(self.links)
         self.recordings = self.dir / "recordings"
         self.config_path = self.dir / "aided-ins.toml"
         self.data_path = self.dir / "sim.npz"
@@ -153,9 +156,9 @@ class Bench:
         cfg: dict[str, Any] = {
             "version": 1,
             "devices": {
-                "imu": {"port": self.links["dmars"]},
-                "yaw_gyro": {"port": self.links["kvh"]},
-                "wheels": {"interface": "slcan", "channel": self.links["wheels"]},
+                "imu": {"port": self.daemon_links["dmars"]},
+                "yaw_gyro": {"port": self.daemon_links["kvh"]},
+                "wheels": {"interface": "slcan", "channel": self.daemon_links["wheels"]},
             },
             "vehicle": {f.name: getattr(m.vehicle, f.name) for f in fields(m.vehicle)},
             "sensors": {f.name: getattr(m.sensors, f.name) for f in fields(m.sensors)},
