@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from daemon.schema import SchemaError, build
+from drivers.presets import IMU_PRESETS, YAW_GYRO_PRESETS
 from fusion.dataset import SensorSpecs, VehicleGeometry
 from fusion.mcra import McraParams
 
@@ -29,7 +30,7 @@ class ImuDevice:
     """The DMARS-I (or any layout preset) on a serial port."""
 
     enabled: bool = True
-    preset: str = field(default="dmars-19", metadata={"choices": ("dmars-19", "kvh-format-a")})
+    preset: str = field(default=IMU_PRESETS[0], metadata={"choices": IMU_PRESETS})
     port: str = field(default=f"{BENCH_DIR}/dmars", metadata={"nonempty": True})
     baudrate: int = field(default=115200, metadata={"min": 1200, "max": 4_000_000})
     # Device axes -> vehicle FRD as ZYX roll, pitch, yaw in degrees.
@@ -42,7 +43,7 @@ class YawGyroDevice:
     """The KVH DSP-5000 on a serial port."""
 
     enabled: bool = True
-    preset: str = field(default="dsp-ascii", metadata={"choices": ("dsp-ascii", "dsp-binary")})
+    preset: str = field(default=YAW_GYRO_PRESETS[0], metadata={"choices": YAW_GYRO_PRESETS})
     port: str = field(default=f"{BENCH_DIR}/kvh", metadata={"nonempty": True})
     baudrate: int = field(default=38400, metadata={"min": 1200, "max": 4_000_000})
     # Output mode commanded at start: R rate, A incremental angle, P integrated angle.

@@ -40,6 +40,7 @@ from drivers.layout import (
     get_layout,
     xor8,
 )
+from drivers.stats import CodecStats
 
 
 def _unpacker(dtype: str) -> struct.Struct:
@@ -96,19 +97,6 @@ class ImuBlock:
     def empty() -> ImuBlock:
         return ImuBlock(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)),
                         np.zeros((0, 3)), np.zeros(0, bool))
-
-
-@dataclass(slots=True)
-class CodecStats:
-    """Counters every codec keeps (the transport merges them into its health snapshot)."""
-
-    frames: int = 0
-    bytes: int = 0
-    checksum_failures: int = 0
-    resyncs: int = 0
-    counter_gaps: int = 0
-    invalid_flags: int = 0
-    dropped_bytes: int = 0
 
 
 @dataclass(slots=True)

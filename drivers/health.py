@@ -12,7 +12,7 @@ from collections import deque
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from drivers.dmars import CodecStats
+from drivers.stats import CodecStats
 
 
 @dataclass(slots=True, frozen=True)
@@ -29,6 +29,7 @@ class HealthSnapshot:
     counter_gaps: int
     invalid_flags: int
     dropped_bytes: int
+    out_of_range: int
     reconnects: int
     error_frames: int
     bus_off: int
@@ -92,6 +93,7 @@ class Health:
                 bytes=stats.bytes, checksum_failures=stats.checksum_failures,
                 resyncs=stats.resyncs, counter_gaps=stats.counter_gaps,
                 invalid_flags=stats.invalid_flags, dropped_bytes=stats.dropped_bytes,
+                out_of_range=stats.out_of_range,
                 reconnects=self.reconnects, error_frames=self.error_frames,
                 bus_off=self.bus_off, rate_hz=self.meter.rate_hz(now),
                 last_sample_t=self.last_sample_t,

@@ -28,7 +28,8 @@ from enum import StrEnum
 
 import numpy as np
 
-from drivers.dmars import CodecStats
+from drivers.presets import YAW_GYRO_PRESETS
+from drivers.stats import CodecStats
 
 _DEG = math.pi / 180.0
 
@@ -345,13 +346,15 @@ class DspBinaryCodec:
 
 KvhCodec = DspAsciiCodec | DspBinaryCodec
 
-KVH_PRESETS = ("dsp-ascii", "dsp-binary")
+#: The codec of each name in ``drivers.presets.YAW_GYRO_PRESETS``.
+CODECS: dict[str, type[DspAsciiCodec] | type[DspBinaryCodec]] = {
+    DspAsciiCodec.preset: DspAsciiCodec, DspBinaryCodec.preset: DspBinaryCodec}
 
 
 def make_kvh_codec(preset: str = "dsp-ascii", mode: KvhMode | str = KvhMode.RATE) -> KvhCodec:
-    """The codec for ``preset`` (``dsp-ascii`` or ``dsp-binary``)."""
-    if preset == "dsp-ascii":
-        return DspAsciiCodec(mode)
-    if preset == "dsp-binary":
-        return DspBinaryCodec(mode)
-    raise ValueError(f"unknown KVH preset {preset!r}; known: {list(KVH_PRESETS)}")
+    """The codec for ``preset`` (one of ``drivers.presets.YAW_GYRO_PRESETS``)."""
+    try:
+        return CODECS[preset](mode)
+    except KeyError:
+        raise ValueError(f"unknown KVH preset {preset!r}; known: {list(YAW_GYRO_PRESETS)}"
+                         ) from None

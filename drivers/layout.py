@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from drivers.presets import IMU_PRESETS
+
 GRAVITY_MPS2 = 9.80665
 _DEG = np.pi / 180.0
 
@@ -208,6 +210,7 @@ KVH_FORMAT_A = FrameLayout(
     max_gap=63,
 )
 
+#: The layout of each name in ``drivers.presets.IMU_PRESETS``.
 PRESETS: dict[str, FrameLayout] = {layout.name: layout for layout in (DMARS_19, KVH_FORMAT_A)}
 
 
@@ -216,4 +219,4 @@ def get_layout(name: str) -> FrameLayout:
     try:
         return PRESETS[name]
     except KeyError:
-        raise ValueError(f"unknown IMU frame preset {name!r}; known: {sorted(PRESETS)}") from None
+        raise ValueError(f"unknown IMU frame preset {name!r}; known: {list(IMU_PRESETS)}") from None

@@ -24,7 +24,7 @@ from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from drivers.dmars import CodecStats
+from drivers.stats import CodecStats
 
 if TYPE_CHECKING:
     from cantools.database.can import Signal
