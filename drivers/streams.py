@@ -1,4 +1,7 @@
-"""Sample streams for the fakes: from the truck simulator, or a small synthetic drive.
+"""Sample streams for the fakes: the arrays they send, and a small synthetic drive.
+
+The truck simulator's streams come from ``daemon.commands.fake`` (drivers never import the
+simulator: DESIGN 1, drivers depend on ``fusion.measurements`` only).
 
 Arrays follow ``fusion.dataset``: ``imu`` (n, 7) ``t, ax, ay, az, gx, gy, gz`` at 200 Hz,
 ``yaw`` (m, 2) ``t, rate`` at 100 Hz, ``ticks`` (m, 3) ``t, left_ticks, right_ticks``
@@ -47,16 +50,6 @@ def synthetic(duration_s: float = 60.0, seed: int = 0, *, wheel_radius_m: float 
     per_m = ticks_per_rev / (2 * np.pi * wheel_radius_m)
     ticks = np.column_stack([ty, np.cumsum(v_left * dt) * per_m, np.cumsum(v_right * dt) * per_m])
     return Streams(imu, yaw, ticks, "synthetic")
-
-
-def from_simulator(scenario: str = "ntu-loop", seed: int = 0) -> Streams:
-    """The truck simulator's streams (``fusion.sim``)."""
-    from fusion.sim import simulate
-
-    run = simulate(scenario, seed)
-    ds = run.dataset
-    return Streams(np.asarray(ds.imu), np.asarray(ds.yaw_gyro), np.asarray(run.wheel_ticks),
-                   f"sim:{scenario}")
 
 
 def resample(stream: FloatArray, rate_hz: float) -> FloatArray:

@@ -163,12 +163,23 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _streams(args: argparse.Namespace) -> Streams:
-    from drivers.streams import Streams, from_simulator, synthetic
+    from drivers.streams import Streams, synthetic
 
     if args.data:
         with np.load(args.data) as data:
             return Streams(data["imu"], data["yaw"], data["ticks"], f"file:{args.data}")
     return synthetic(seed=args.seed) if args.synthetic else from_simulator(args.scenario, args.seed)
+
+
+def from_simulator(scenario: str = "ntu-loop", seed: int = 0) -> Streams:
+    """The truck simulator's streams (``fusion.sim``) in the fakes' arrays."""
+    from drivers.streams import Streams
+    from fusion.sim import simulate
+
+    run = simulate(scenario, seed)
+    ds = run.dataset
+    return Streams(np.asarray(ds.imu), np.asarray(ds.yaw_gyro), np.asarray(run.wheel_ticks),
+                   f"sim:{scenario}")
 
 
 def _resume(stream: FloatArray, start_at: float, speed: float) -> tuple[int, float]:
