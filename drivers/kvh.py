@@ -5,7 +5,7 @@ seen from above when the sensitive axis points down); ``drivers.mounting`` appli
 
 - ``dsp-ascii`` (``DspAsciiCodec``): lines ``f"{value:15.6f}   {bit}\\r\\n"`` at about 100 Hz;
   parsed by whitespace, not by column. A line does not say which mode made it, so the codec is
-  told the mode the transport commanded (``R`` rate °/s, ``A`` incremental angle ° since the
+  told the mode the host commanded (``R`` rate °/s, ``A`` incremental angle ° since the
   last line, ``P`` integrated angle ° modulo 360). In ``P`` mode the codec unwraps across 360°.
 - ``dsp-binary`` (``DspBinaryCodec``): 4-byte words, most significant byte first, at 1000 Hz:
   bit 31 valid, bits 30-29 sync counter, bits 28-27 type (0 rate, 1 incremental, 2 integrated),
@@ -17,6 +17,10 @@ seen from above when the sensitive axis points down); ``drivers.mounting`` appli
 ``KvhReading.delta`` is the angle change since the previous reading (rad) in the angle modes —
 the increment itself in ``A``, the unwrapped difference in ``P`` — and NaN when the chain is
 broken (first line, after a bad line or a ``Z``); the transport divides it by the line period.
+
+The codec owns the host's side of the protocol too: ``mode_command(mode)`` returns the bytes
+that command a mode (the letter three times) and reads what follows in that mode;
+``zero_command()`` likewise for ``Z``. The transport only writes what they return.
 """
 
 from __future__ import annotations
@@ -43,6 +47,8 @@ class KvhMode(StrEnum):
 
 
 ZERO_COMMAND = "Z"
+#: DESIGN 3.2: the host sends each command three times (the device ignores the repeats).
+COMMAND_REPEATS = 3
 
 
 @dataclass(slots=True)
@@ -87,13 +93,39 @@ class _AngleChain:
         return self.unwrapped_deg * _DEG, delta
 
 
+class _DspCodec:
+    """What both DSP-5000 formats share: the mode, the statistics, the angle chain, and the
+    host's commands (the codec owns the whole protocol; the reader writes what it returns)."""
+
+    preset: str
+    rate_hz: float
+    baudrate: int
+    line_bytes: int
+
+    def __init__(self, mode: KvhMode | str = KvhMode.RATE) -> None:
+        self.mode = KvhMode(mode)
+        self.stats = CodecStats()
+        self._chain = _AngleChain()
+
+    def mode_command(self, mode: KvhMode | str) -> bytes:
+        """The bytes that command ``mode``; what is decoded after this call is read in it."""
+        self.mode = KvhMode(mode)
+        self._chain.reset()
+        return self.mode.value.encode() * COMMAND_REPEATS
+
+    def zero_command(self) -> bytes:
+        """The bytes that zero the integrated angle; the angle chain restarts at this call."""
+        self._chain.reset()
+        return ZERO_COMMAND.encode() * COMMAND_REPEATS
+
+
 _LINE = re.compile(rb"[ \t\0]*([+-]?\d{1,8}(?:\.\d{1,9})?)[ \t]+([01])[ \t\0\r]*")
 _MAX_LINE = 64  # a real line is 21 bytes; anything longer has garbage in it
 _MAX_ABS = 100000.0
 
 
-class DspAsciiCodec:
-    """``dsp-ascii`` lines. ``mode`` follows the last command the transport sent."""
+class DspAsciiCodec(_DspCodec):
+    """``dsp-ascii`` lines; ``mode`` follows the last ``mode_command``."""
 
     preset = "dsp-ascii"
     rate_hz = 100.0
@@ -101,20 +133,9 @@ class DspAsciiCodec:
     line_bytes = 21
 
     def __init__(self, mode: KvhMode | str = KvhMode.RATE) -> None:
-        self.mode = KvhMode(mode)
-        self.stats = CodecStats()
+        super().__init__(mode)
         self._buf = b""
         self._overflow = False
-        self._chain = _AngleChain()
-
-    def set_mode(self, mode: KvhMode | str) -> None:
-        """The transport commanded ``mode``; lines after this are read in it."""
-        self.mode = KvhMode(mode)
-        self._chain.reset()
-
-    def zeroed(self) -> None:
-        """The transport sent ``Z``: the integrated angle restarts at zero."""
-        self._chain.reset()
 
     def reset(self) -> None:
         self._buf = b""
@@ -198,8 +219,8 @@ def _even_parity_ok(words: np.ndarray) -> np.ndarray:
     return (np.bitwise_count(words) & 1) == 0
 
 
-class DspBinaryCodec:
-    """``dsp-binary`` 4-byte words. ``mode`` is ignored: each word says its own type."""
+class DspBinaryCodec(_DspCodec):
+    """``dsp-binary`` 4-byte words. Decoding ignores ``mode``: each word says its own type."""
 
     preset = "dsp-binary"
     rate_hz = 1000.0
@@ -207,20 +228,12 @@ class DspBinaryCodec:
     line_bytes = 4
 
     def __init__(self, mode: KvhMode | str = KvhMode.RATE) -> None:
-        self.mode = KvhMode(mode)
-        self.stats = CodecStats()
+        super().__init__(mode)
         self._buf = bytearray()
         self._locked = False
         self._next_counter = 0
         self._type = 0
         self._was_locked = False
-        self._chain = _AngleChain()
-
-    def set_mode(self, mode: KvhMode | str) -> None:
-        self.mode = KvhMode(mode)
-
-    def zeroed(self) -> None:
-        self._chain.reset()
 
     def reset(self) -> None:
         self._buf = bytearray()

@@ -108,7 +108,7 @@ def test_integrated_angle_unwraps_across_360(start: float, step_deg: float, n: i
 def test_zero_restarts_the_chain() -> None:
     c = DspAsciiCodec("P")
     c.feed(c.encode(math.radians(100.0)) + c.encode(math.radians(101.0)))
-    c.zeroed()
+    assert c.zero_command() == b"ZZZ"
     out = c.feed(c.encode(0.0) + c.encode(math.radians(1.0)))
     assert math.isnan(out[0].delta) and out[1].delta == pytest.approx(math.radians(1.0))
 
