@@ -113,7 +113,8 @@ def make_readers(cfg: Config, raw_sink: Callable[[str, float, bytes], None] | No
     if d.yaw_gyro.enabled:
         mount = Mounting(roll_deg=180.0 if d.yaw_gyro.axis_sign < 0 else 0.0)
         readers["yaw_gyro"] = KvhReader(d.yaw_gyro.port, d.yaw_gyro.baudrate, d.yaw_gyro.preset,
-                                        d.yaw_gyro.mode, mount, raw_sink=sink("yaw_gyro"))
+                                        d.yaw_gyro.mode, mount, raw_sink=sink("yaw_gyro"),
+                                        range_deg_s=cfg.sensors.yaw_gyro_range_deg_s)
     if d.wheels.enabled:
         w = d.wheels
         signals = WheelSignals(message=w.message, left_ticks=w.left_signal,

@@ -32,6 +32,7 @@ from enum import StrEnum
 
 import numpy as np
 
+from drivers.lines import LineSplitter
 from drivers.presets import YAW_GYRO_PRESETS
 from drivers.stats import CodecStats
 
@@ -47,6 +48,9 @@ class KvhMode(StrEnum):
 
 
 ZERO_COMMAND = "Z"
+#: The DSP-3000 family's documented full scale, °/s (``fusion.dataset.SensorSpecs``
+#: ``yaw_gyro_range_deg_s``, which the daemon passes from the configuration).
+DEFAULT_RANGE_DEG_S = 375.0
 #: DESIGN 3.2: the host sends each command three times (the device ignores the repeats).
 COMMAND_REPEATS = 3
 
@@ -80,6 +84,11 @@ class _AngleChain:
     def reset(self) -> None:
         self.prev_deg = None
 
+    def plausible(self, angle_deg: float, max_step_deg: float) -> bool:
+        """Whether ``angle_deg`` is within ``max_step_deg`` of the previous angle (or starts
+        a chain)."""
+        return self.prev_deg is None or abs(_wrap_deg(angle_deg - self.prev_deg)) <= max_step_deg
+
     def step(self, angle_deg: float) -> tuple[float, float]:
         """(unwrapped angle, delta) in rad; delta NaN at a chain start."""
         if self.prev_deg is None:
@@ -102,10 +111,21 @@ class _DspCodec:
     baudrate: int
     line_bytes: int
 
-    def __init__(self, mode: KvhMode | str = KvhMode.RATE) -> None:
+    def __init__(self, mode: KvhMode | str = KvhMode.RATE,
+                 range_deg_s: float = DEFAULT_RANGE_DEG_S) -> None:
         self.mode = KvhMode(mode)
         self.stats = CodecStats()
         self._chain = _AngleChain()
+        # Physically possible: a rate within the datasheet range; an angle step per line
+        # within what that range allows over a line period (+10 %: the line rate is +-3 %).
+        self.max_rate_deg_s = range_deg_s
+        self.max_step_deg = range_deg_s / self.rate_hz * 1.1
+
+    def _out_of_range(self, nbytes: int) -> None:
+        """A reading beyond what the device can measure: counted, never emitted."""
+        self.stats.out_of_range += 1
+        self.stats.dropped_bytes += nbytes
+        self._chain.reset()
 
     def mode_command(self, mode: KvhMode | str) -> bytes:
         """The bytes that command ``mode``; what is decoded after this call is read in it."""
@@ -119,9 +139,14 @@ class _DspCodec:
         return ZERO_COMMAND.encode() * COMMAND_REPEATS
 
 
-_LINE = re.compile(rb"[ \t\0]*([+-]?\d{1,8}(?:\.\d{1,9})?)[ \t]+([01])[ \t\0\r]*")
-_MAX_LINE = 64  # a real line is 21 bytes; anything longer has garbage in it
-_MAX_ABS = 100000.0
+# The documented line f"{value:15.6f}   {bit}\r\n" and nothing else: 21 bytes, the value
+# right-aligned in 15 columns with exactly six decimals, three spaces, the bit. Without a
+# checksum the shape is the only integrity check: a line with a byte dropped, added or turned
+# into another character class (most damage) no longer has it. Lines are still cut at "\n",
+# not by position, so damage costs only the lines it touches.
+_LINE = re.compile(rb" *(-?(?:0|[1-9][0-9]*)\.[0-9]{6})   ([01])\r\n")
+_LINE_BYTES = 21
+_MAX_LINE = 64  # longer without a newline: garbage, dropped as one resync
 
 
 class DspAsciiCodec(_DspCodec):
@@ -132,68 +157,52 @@ class DspAsciiCodec(_DspCodec):
     baudrate = 38400
     line_bytes = 21
 
-    def __init__(self, mode: KvhMode | str = KvhMode.RATE) -> None:
-        super().__init__(mode)
-        self._buf = b""
-        self._overflow = False
+    def __init__(self, mode: KvhMode | str = KvhMode.RATE,
+                 range_deg_s: float = DEFAULT_RANGE_DEG_S) -> None:
+        super().__init__(mode, range_deg_s)
+        self._lines = LineSplitter(b"\n", _MAX_LINE, self.stats)
 
     def reset(self) -> None:
-        self._buf = b""
-        self._overflow = False
+        self._lines.reset()
         self._chain.reset()
 
     def feed(self, data: bytes) -> list[KvhReading]:
         """Readings completed by ``data`` (any bytes; never raises)."""
         st = self.stats
         st.bytes += len(data)
-        buf = self._buf + data
-        lines = buf.split(b"\n")
-        rest = lines.pop()
-        if len(rest) > _MAX_LINE:
-            # no newline for too long: garbage; forget it and the line it ends up in
-            st.dropped_bytes += len(rest)
-            rest = b""
-            if not self._overflow:
-                st.resyncs += 1
-            self._overflow = True
-        self._buf = rest
         out: list[KvhReading] = []
         mode = self.mode
         match = _LINE.fullmatch
-        for line in lines:
-            if self._overflow:
-                self._overflow = False
-                st.dropped_bytes += len(line) + 1
-                self._chain.reset()
-                continue
-            if len(line) > _MAX_LINE:
-                st.resyncs += 1
-                st.dropped_bytes += len(line) + 1
-                self._chain.reset()
-                continue
-            m = match(line)
+        chain = self._chain
+        for line in self._lines.split(data):
+            m = match(line) if len(line) == _LINE_BYTES else None
             if m is None:
-                if line.strip(b" \t\0\r"):
+                if line.strip(b" \r\n\0"):  # blank lines (a stray terminator) are no line
                     st.checksum_failures += 1
-                    st.dropped_bytes += len(line) + 1
-                    self._chain.reset()
+                st.dropped_bytes += len(line)
+                chain.reset()
                 continue
             v = float(m[1])
-            if not -_MAX_ABS < v < _MAX_ABS:
-                st.checksum_failures += 1
-                self._chain.reset()
-                continue
-            valid = m[2] == b"1"
-            if not valid:
+            if mode is KvhMode.RATE:
+                if abs(v) > self.max_rate_deg_s:
+                    self._out_of_range(len(line))
+                    continue
+                reading = KvhReading(mode, v * _DEG, math.nan, m[2] == b"1")
+            elif mode is KvhMode.INCREMENT:
+                if abs(v) > self.max_step_deg:
+                    self._out_of_range(len(line))
+                    continue
+                reading = KvhReading(mode, v * _DEG, v * _DEG, m[2] == b"1")
+            else:
+                if abs(v) > 360.0 or not chain.plausible(v, self.max_step_deg):
+                    self._out_of_range(len(line))
+                    continue
+                value, delta = chain.step(v)
+                reading = KvhReading(mode, value, delta, m[2] == b"1")
+            if not reading.valid:
                 st.invalid_flags += 1
             st.frames += 1
-            if mode is KvhMode.RATE:
-                out.append(KvhReading(mode, v * _DEG, math.nan, valid))
-            elif mode is KvhMode.INCREMENT:
-                out.append(KvhReading(mode, v * _DEG, v * _DEG, valid))
-            else:
-                value, delta = self._chain.step(v)
-                out.append(KvhReading(mode, value, delta, valid))
+            out.append(reading)
         return out
 
     def encode(self, value: float, valid: bool = True, mode: KvhMode | str | None = None,
@@ -227,8 +236,9 @@ class DspBinaryCodec(_DspCodec):
     baudrate = 115200
     line_bytes = 4
 
-    def __init__(self, mode: KvhMode | str = KvhMode.RATE) -> None:
-        super().__init__(mode)
+    def __init__(self, mode: KvhMode | str = KvhMode.RATE,
+                 range_deg_s: float = DEFAULT_RANGE_DEG_S) -> None:
+        super().__init__(mode, range_deg_s)
         self._buf = bytearray()
         self._locked = False
         self._next_counter = 0
@@ -325,21 +335,30 @@ class DspBinaryCodec(_DspCodec):
         st = self.stats
         raw = (words & 0x3FFFFFF).astype(np.int64)
         raw -= (raw & 0x2000000) << 1
-        valid = (words >> 31).astype(bool)
-        st.frames += int(words.shape[0])
-        st.invalid_flags += int(words.shape[0] - np.count_nonzero(valid))
         t = self._type
         mode = _MODE_OF[t]
         deg = (raw * _LSB_DEG[t]).tolist()
         cnts = ((words >> 29) & 3).tolist()
-        for v, ok, c in zip(deg, valid.tolist(), cnts, strict=True):
-            if t == 0:
-                out.append(KvhReading(mode, v * _DEG, math.nan, ok, c))
-            elif t == 1:
-                out.append(KvhReading(mode, v * _DEG, v * _DEG, ok, c))
+        limit = self.max_rate_deg_s if t == 0 else self.max_step_deg
+        chain = self._chain
+        for v, ok, c in zip(deg, (words >> 31).astype(bool).tolist(), cnts, strict=True):
+            if t == 2:
+                if not chain.plausible(v, limit):
+                    self._out_of_range(4)
+                    continue
+                value, delta = chain.step(v)
+                reading = KvhReading(mode, value, delta, ok, c)
+            elif abs(v) > limit:
+                self._out_of_range(4)
+                continue
+            elif t == 0:
+                reading = KvhReading(mode, v * _DEG, math.nan, ok, c)
             else:
-                value, delta = self._chain.step(v)
-                out.append(KvhReading(mode, value, delta, ok, c))
+                reading = KvhReading(mode, v * _DEG, v * _DEG, ok, c)
+            st.frames += 1
+            if not ok:
+                st.invalid_flags += 1
+            out.append(reading)
 
     def encode(self, value: float, valid: bool = True, mode: KvhMode | str | None = None,
                counter: int = 0) -> bytes:
@@ -364,10 +383,13 @@ CODECS: dict[str, type[DspAsciiCodec] | type[DspBinaryCodec]] = {
     DspAsciiCodec.preset: DspAsciiCodec, DspBinaryCodec.preset: DspBinaryCodec}
 
 
-def make_kvh_codec(preset: str = "dsp-ascii", mode: KvhMode | str = KvhMode.RATE) -> KvhCodec:
-    """The codec for ``preset`` (one of ``drivers.presets.YAW_GYRO_PRESETS``)."""
+def make_kvh_codec(preset: str = "dsp-ascii", mode: KvhMode | str = KvhMode.RATE, *,
+                   range_deg_s: float = DEFAULT_RANGE_DEG_S) -> KvhCodec:
+    """The codec for ``preset`` (one of ``drivers.presets.YAW_GYRO_PRESETS``); readings beyond
+    ``range_deg_s`` (the datasheet range) are rejected and counted in ``out_of_range``."""
     try:
-        return CODECS[preset](mode)
+        cls = CODECS[preset]
     except KeyError:
         raise ValueError(f"unknown KVH preset {preset!r}; known: {list(YAW_GYRO_PRESETS)}"
                          ) from None
+    return cls(mode, range_deg_s)

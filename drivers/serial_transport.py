@@ -22,7 +22,13 @@ from collections.abc import Callable
 from typing import TypeVar
 
 from drivers.dmars import FrameCodec
-from drivers.kvh import KvhMode, KvhReading, make_kvh_codec
+from drivers.kvh import (
+    DEFAULT_RANGE_DEG_S,
+    DspBinaryCodec,
+    KvhMode,
+    KvhReading,
+    make_kvh_codec,
+)
 from drivers.layout import get_layout
 from drivers.mounting import Mounting
 from drivers.reader import DeviceReader, LinkLost
@@ -119,14 +125,16 @@ class KvhReader(SerialReader[YawGyroSample]):
     line; ``zero()`` zeroes the integrated angle. The codec makes the command bytes (each
     command three times) and follows the mode it commanded. In the angle modes the rate is the
     angle change over the line period learnt from the line rate. ``mounting`` gives the axis
-    sign (see ``drivers.mounting``).
+    sign (see ``drivers.mounting``); ``range_deg_s`` is the datasheet range (rates beyond it,
+    and angle steps beyond what it allows, are rejected and counted in ``out_of_range``).
     """
 
     def __init__(self, port: str, baudrate: int | None = None, preset: str = "dsp-ascii",
                  mode: KvhMode | str = KvhMode.RATE, mounting: Mounting | None = None, *,
                  silence_s: float = 0.5, raw_sink: RawSink | None = None,
-                 exclusive: bool = True) -> None:
-        self.codec = codec = make_kvh_codec(preset, mode)
+                 exclusive: bool = True, range_deg_s: float = DEFAULT_RANGE_DEG_S) -> None:
+        self.codec = codec = make_kvh_codec(preset, mode, range_deg_s=range_deg_s)
+        self._sequenced = isinstance(codec, DspBinaryCodec)
         self.mode = KvhMode(mode)
         self.mounting = mounting or Mounting()
         self.mounting.check_single_axis()
@@ -174,15 +182,16 @@ class KvhReader(SerialReader[YawGyroSample]):
         if self.raw_sink is not None:
             self.raw_sink(host_t, data)
         st = self.codec.stats
-        bad_before = st.checksum_failures + st.resyncs
+        bad_before = st.checksum_failures + st.resyncs + st.out_of_range
         readings = self.codec.feed(data)
-        # each rejected line was a sample too: count it so later stamps stay on the device grid
-        self._index += st.checksum_failures + st.resyncs - bad_before
+        if not self._sequenced:
+            # each rejected line was a sample too: count it so stamps stay on the device grid
+            self._index += st.checksum_failures + st.resyncs + st.out_of_range - bad_before
         if not readings:
             return []
         self._last_line = time.monotonic()
         n = len(readings)
-        if readings[0].counter >= 0:  # dsp-binary words carry a 2-bit sequence counter
+        if self._sequenced:  # the 2-bit sequence counter steps over the rejected words too
             index = []
             i, last = self._index, self._last_counter
             for r in readings:

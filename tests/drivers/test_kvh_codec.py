@@ -5,15 +5,24 @@ from __future__ import annotations
 import itertools
 import math
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drivers.kvh import DspAsciiCodec, DspBinaryCodec, KvhMode, KvhReading, make_kvh_codec
+from drivers.kvh import (
+    DspAsciiCodec,
+    DspBinaryCodec,
+    KvhCodec,
+    KvhMode,
+    KvhReading,
+    make_kvh_codec,
+)
 
 VECTOR = b"       0.015733   1\r\n"
 PROPS = settings(max_examples=40, deadline=None)
-rates = st.floats(-math.radians(500), math.radians(500), allow_nan=False)
+RANGE = math.radians(375.0)  # the default datasheet range
+rates = st.floats(-RANGE, RANGE, allow_nan=False)
 
 
 def feed_split(codec: DspAsciiCodec | DspBinaryCodec, data: bytes, cuts: list[int]
@@ -41,18 +50,103 @@ def test_vector_line() -> None:
     assert DspAsciiCodec().encode(math.radians(0.015733)) == VECTOR
 
 
-def test_parse_by_whitespace_not_width() -> None:
-    out = DspAsciiCodec().feed(b"0.5 1\r\n\0\n  -12.25\t0\n\r\n")
+def test_lines_are_cut_at_newlines_and_blank_ones_skipped() -> None:
+    enc = DspAsciiCodec()
+    out = DspAsciiCodec().feed(b"\n" + enc.encode(math.radians(0.5)) + b"\r\n\n"
+                               + enc.encode(math.radians(-12.25), valid=False))
     assert [(round(math.degrees(r.value), 6), r.valid) for r in out] == [(0.5, True),
                                                                           (-12.25, False)]
 
 
 def test_bad_lines_counted_and_skipped() -> None:
     c = DspAsciiCodec()
-    out = c.feed(b"   1.0   1\r\n  x.5   1\r\n   1.0   7\r\n" + b"9" * 100 + b"\r\n   2.0   1\r\n")
+    good = [c.encode(math.radians(v)) for v in (1.0, 2.0)]
+    out = c.feed(good[0] + b"          x.5   1\r\n       1.000000   7\r\n" + b"9" * 100
+                 + b"\r\n" + good[1])
     assert [math.degrees(r.value) for r in out] == pytest.approx([1.0, 2.0])
     assert c.stats.checksum_failures == 2
     assert c.stats.resyncs == 1  # the over-long line
+
+
+@pytest.mark.parametrize("line", [
+    b"       0.01573   1\r\n",  # a decimal deleted (it used to parse as 0.01573)
+    b"        0.01573   1\r\n",  # ... even with the width restored
+    b"       0.0157333   1\r\n",  # a digit added
+    b"      10.15733   1\r\n",  # ... and one deleted
+    b"       0.015733  1\r\n",  # a separator space lost
+    b"       0.015733\t  1\r\n",  # tabs are no part of the shape
+    b"       0.015733   1\n",  # the carriage return lost
+    b"      +0.015733   1\r\n",  # the format never prints a plus
+    b"      00.015733   1\r\n",  # nor leading zeros
+    b"       0.015733   2\r\n",  # the bit is 0 or 1
+    b"      1e-2.0000   1\r\n",
+    b"       0,015733   1\r\n",
+])
+def test_damaged_lines_lose_the_documented_shape_and_are_rejected(line: bytes) -> None:
+    c = DspAsciiCodec()
+    out = c.feed(VECTOR + line + VECTOR)
+    assert [math.degrees(r.value) for r in out] == pytest.approx([0.015733] * 2)
+    assert c.stats.checksum_failures == 1 and c.stats.frames == 2
+
+
+def test_every_deleted_or_added_byte_is_rejected() -> None:
+    # 5-38 % of such damaged lines used to decode as a wrong rate; now none does
+    rng = np.random.default_rng(5)
+    enc = DspAsciiCodec()
+    for v in rng.uniform(-375, 375, 40).tolist():
+        line = enc.encode(math.radians(v))
+        for i in range(len(line) - 1):  # any byte but the newline (that cuts the line)
+            for bad in (line[:i] + line[i + 1:], line[:i] + b"7" + line[i:]):
+                c = DspAsciiCodec()
+                assert c.feed(bad) == [], bad
+                assert c.stats.checksum_failures == 1
+
+
+def test_cut_points_do_not_change_the_output() -> None:
+    # an unterminated run of garbage after a complete line used to drop that line, unless the
+    # line arrived in a read of its own
+    line = VECTOR
+    whole = DspAsciiCodec()
+    split = DspAsciiCodec()
+    a = whole.feed(line + b"\xff" * 65)
+    b = split.feed(line) + split.feed(b"\xff" * 65)
+    assert len(a) == len(b) == 1 and same(a, b)
+    assert whole.stats == split.stats
+    assert whole.stats.resyncs == 1 and whole.stats.dropped_bytes == 65
+
+
+@pytest.mark.parametrize("preset", ["dsp-ascii", "dsp-binary"])
+def test_readings_beyond_the_datasheet_range_are_counted_not_emitted(preset: str) -> None:
+    enc = make_kvh_codec(preset)
+    lsb = 60e-6 if preset == "dsp-binary" else 1e-6
+    lead = 8  # binary words lock after 8 good ones: lead in with the first value
+
+    def decode(codec: KvhCodec, mode: str, values_deg: list[float]) -> list[KvhReading]:
+        values_deg = [values_deg[0]] * lead + values_deg
+        data = b"".join(enc.encode(math.radians(v), True, mode, i)
+                        for i, v in enumerate(values_deg))
+        return codec.feed(data)[lead:]
+
+    c = make_kvh_codec(preset, "R")
+    out = decode(c, "R", [374.9, 375.0 + 2 * lsb, -375.0 - 2 * lsb, -10.0])
+    assert [round(math.degrees(r.value), 1) for r in out] == [374.9, -10.0]
+    assert c.stats.out_of_range == 2 and c.stats.frames == lead + 2
+    # the smaller range of a configured device
+    c = make_kvh_codec(preset, "R", range_deg_s=100.0)
+    assert len(decode(c, "R", [99.0, 101.0])) == 1 and c.stats.out_of_range == 1
+    # an increment beyond what 375 °/s gives in a line period (+10 %)
+    period = 1 / c.rate_hz
+    c = make_kvh_codec(preset, "A")
+    out = decode(c, "A", [375 * period, 375 * period * 1.2, -375 * period])
+    assert len(out) == 2 and c.stats.out_of_range == 1
+    # an integrated angle that jumps: rejected, and the chain restarts after it
+    c = make_kvh_codec(preset, "P")
+    step = 375 * period
+    out = decode(c, "P", [10.0, 10 + step, 10 + 2 * step + 90, 11 + 2 * step, 11 + 3 * step])
+    assert c.stats.out_of_range == 1
+    deltas = [r.delta for r in out]
+    assert deltas[1] == pytest.approx(math.radians(step), abs=1e-5)
+    assert math.isnan(deltas[2]) and deltas[3] == pytest.approx(math.radians(step), abs=1e-5)
 
 
 @PROPS
@@ -90,8 +184,8 @@ def test_increment_mode_delta_is_the_increment() -> None:
 
 
 @PROPS
-@given(st.floats(0, 359), st.floats(-30, 30).filter(lambda x: abs(x) > 0.01),
-       st.integers(5, 80))
+@given(st.floats(0, 359), st.floats(-3.7, 3.7).filter(lambda x: abs(x) > 0.01),
+       st.integers(5, 300))
 def test_integrated_angle_unwraps_across_360(start: float, step_deg: float, n: int) -> None:
     c = DspAsciiCodec("P")
     angles = [math.radians(start + i * step_deg) for i in range(n)]
@@ -128,8 +222,11 @@ def test_any_bytes_never_raise(data: bytes, cuts: list[int]) -> None:
 def test_binary_split_and_identity(mode: KvhMode, values: list[tuple[float, bool]], c0: int,
                                    cuts: list[int]) -> None:
     enc = DspBinaryCodec()
-    if mode is not KvhMode.RATE:
-        values = [(v / 100, ok) for v, ok in values]  # angles within the 26-bit range
+    if mode is KvhMode.INCREMENT:  # what a rate within the range turns in 1 ms
+        values = [(v / 1000, ok) for v, ok in values]
+    elif mode is KvhMode.ANGLE:  # integrated: a walk of such steps
+        walk = itertools.accumulate(v / 1000 for v, _ in values)
+        values = [(a, ok) for a, (_, ok) in zip(walk, values, strict=True)]
     data = b"".join(enc.encode(v, ok, mode, c0 + i) for i, (v, ok) in enumerate(values))
     whole = DspBinaryCodec().feed(data)
     assert same(feed_split(DspBinaryCodec(), data, cuts), whole)
@@ -159,14 +256,13 @@ def test_binary_corrupt_word_costs_only_itself() -> None:
 
 def test_binary_angle_unwraps_across_360() -> None:
     enc = DspBinaryCodec()
-    data = b"".join(enc.encode(math.radians(170 + 3 * i), True, "P", i) for i in range(50))
+    data = b"".join(enc.encode(math.radians(170 + 0.3 * i), True, "P", i) for i in range(500))
     out = DspBinaryCodec().feed(data)
-    assert math.degrees(out[-1].value - out[0].value) == pytest.approx(147.0, abs=1e-4)
+    assert len(out) == 500
+    assert math.degrees(out[-1].value - out[0].value) == pytest.approx(149.7, abs=1e-4)
 
 
 def test_binary_random_bytes_rarely_lock() -> None:
-    import numpy as np
-
     c = DspBinaryCodec()
     data = np.random.default_rng(3).integers(0, 256, 1 << 20).astype(np.uint8).tobytes()
     assert c.feed(data) == []
