@@ -154,6 +154,7 @@ def test_socket_url_reads_a_serial_server() -> None:
     def serve() -> None:
         conn, _ = server.accept()
         with conn:
+            time.sleep(0.1)  # the reader flushes what came before it finished opening
             for i in range(5):
                 conn.sendall(dmars_frames(4, 1000 + 4 * i))
                 time.sleep(0.02)
