@@ -120,7 +120,10 @@ def make_readers(cfg: Config, raw_sink: Callable[[str, float, bytes], None] | No
         signals = WheelSignals(message=w.message, left_ticks=w.left_signal,
                                right_ticks=w.right_signal)
         readers["wheels"] = WheelReader(w.interface, w.channel, w.bitrate, w.dbc or None,
-                                        signals, cfg.vehicle.ticks_per_rev, raw_sink=can_sink)
+                                        signals, cfg.vehicle.ticks_per_rev,
+                                        wheel_radius_m=cfg.vehicle.wheel_radius_m,
+                                        max_speed_mps=cfg.vehicle.max_speed_mps,
+                                        raw_sink=can_sink)
     return readers
 
 

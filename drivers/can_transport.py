@@ -20,24 +20,30 @@ from __future__ import annotations
 import functools
 import logging
 import math
-import os
-import select
 import time
+from collections import deque
 from pathlib import Path
 from typing import Any
 
 from drivers.reader import DeviceReader, LinkLost, host_now
+from drivers.serial_port import PortReader
+from drivers.slcan import SlcanFramer
 from drivers.timing import CounterClock
-from drivers.wheels_can import FRAME_WIRE_S, WheelCodec, WheelSignals
+from drivers.wheels_can import (
+    FRAME_WIRE_S,
+    CanFrame,
+    WheelCodec,
+    WheelSignals,
+    max_step_ticks_at,
+)
 from fusion.measurements import WheelSample
 
 log = logging.getLogger(__name__)
 
 CAN_ERR_BUSOFF = 0x40  # SocketCAN error-class bit in an error frame's identifier
-_SLCAN_MAX_LINE = 256  # the longest SLCAN line (CAN FD, 64 bytes) is 139 characters
 
-#: A received frame: (host receipt time, arbitration id, payload).
-Frame = tuple[float, int, bytes]
+#: A received frame: (host receipt time, arbitration id, extended id, payload).
+Frame = tuple[float, int, bool, bytes]
 
 
 class WheelReader(DeviceReader[list[Frame], WheelSample]):
@@ -46,6 +52,7 @@ class WheelReader(DeviceReader[list[Frame], WheelSample]):
     def __init__(self, interface: str = "socketcan", channel: str = "can0",
                  bitrate: int | None = 500000, dbc: str | Path | None = None,
                  signals: WheelSignals | None = None, ticks_per_rev: int = 2048, *,
+                 wheel_radius_m: float = 0.36, max_speed_mps: float = 45.0,
                  bus_kwargs: dict[str, Any] | None = None, max_batch: int = 256,
                  backoff_initial_s: float = 0.05, backoff_max_s: float = 0.25,
                  raw_sink: Any = None) -> None:
@@ -53,6 +60,10 @@ class WheelReader(DeviceReader[list[Frame], WheelSample]):
         self.channel = channel
         self.bitrate = bitrate
         self.codec = codec = WheelCodec(dbc, signals)
+        # a tick step beyond the truck's top speed is no measurement (DESIGN 4.4a)
+        codec.max_step_ticks = max_step_ticks_at(max_speed_mps, wheel_radius_m, ticks_per_rev,
+                                                 codec.cycle_time_s)
+        self._framer = SlcanFramer(codec.stats)  # slcan only: damaged lines count as the codec's
         self.ticks_per_rev = ticks_per_rev
         self.bus_kwargs = dict(bus_kwargs or {})
         if interface == "slcan":
@@ -76,7 +87,7 @@ class WheelReader(DeviceReader[list[Frame], WheelSample]):
         if self.bitrate is not None and self.interface not in ("virtual", "udp_multicast"):
             kwargs["bitrate"] = self.bitrate
         if self.interface == "slcan":
-            bus = _chunked_slcan_bus()(channel=self.channel, **kwargs)
+            bus = _chunked_slcan_bus()(channel=self.channel, framer=self._framer, **kwargs)
         else:
             bus = can.Bus(interface=self.interface, channel=self.channel, **kwargs)
         try:
@@ -94,6 +105,7 @@ class WheelReader(DeviceReader[list[Frame], WheelSample]):
 
     def _opened(self) -> None:
         self.codec.reset()
+        self._framer.reset()
         self._unwrap.reset()
         self.clock.reset()
 
@@ -108,6 +120,10 @@ class WheelReader(DeviceReader[list[Frame], WheelSample]):
         import can
 
         bus = self._bus
+        if self.interface == "slcan":
+            frames = bus.read_frames(timeout)  # never raises for a damaged line
+            host_t = host_now()
+            return [(host_t, fid, ext, data) for fid, ext, data in frames]
         out: list[Frame] = []
         wait = timeout
         try:
@@ -125,14 +141,12 @@ class WheelReader(DeviceReader[list[Frame], WheelSample]):
                     continue
                 if msg.is_remote_frame:
                     continue
-                out.append((host_t, int(msg.arbitration_id), bytes(msg.data)))
+                out.append((host_t, int(msg.arbitration_id), bool(msg.is_extended_id),
+                            bytes(msg.data)))
         except (can.CanOperationError, OSError) as exc:
             if not out:
                 raise LinkLost(str(exc)) from exc
             self._lost(exc)  # keep the frames already read
-        except ValueError as exc:  # e.g. slcan parsing a damaged line
-            log.debug("bad frame: %s", exc)
-            self.codec.stats.checksum_failures += 1
         return out
 
     def _decode(self, frames: list[Frame], host_t: float) -> list[WheelSample]:
@@ -140,10 +154,10 @@ class WheelReader(DeviceReader[list[Frame], WheelSample]):
         hosts = []
         feed = self.codec.feed_frame
         sink = self.raw_sink
-        for frame_t, fid, data in frames:
+        for frame_t, fid, extended, data in frames:
             if sink is not None:
                 sink(frame_t, fid, data)
-            r = feed(fid, data)
+            r = feed(fid, extended, data)
             if r is not None:
                 readings.append(r)
                 hosts.append(frame_t)
@@ -166,55 +180,49 @@ class WheelReader(DeviceReader[list[Frame], WheelSample]):
 
 @functools.cache
 def _chunked_slcan_bus() -> type:
-    """python-can's ``slcan`` bus reading what the port holds per call.
+    """python-can's ``slcan`` bus, read our way: all pending bytes per call, lines by
+    ``drivers.slcan.SlcanFramer``.
 
-    python-can reads an SLCAN adapter one byte per ``read(1)`` — a select and a read system
-    call per byte, ~25 per frame, most of the wheel reader's CPU. This reads the pending bytes
-    in one call and hands python-can one line at a time from them; parsing stays python-can's.
-    Ports without a file descriptor (pyserial URLs) keep python-can's own reading. It overrides
-    python-can's private ``_read`` (and uses ``_buffer``, ``serialPortOrig``), hence the pinned
-    major version; ``test_chunked_slcan_reads_lines_cut_anywhere`` checks it.
-
-    One difference: a line that is not ASCII raises ``ValueError`` (the reader counts a damaged
-    frame and reads on), where python-can's own reading raises ``CanOperationError`` (which the
-    reader would take for a lost adapter and reopen).
+    python-can opens the adapter, sets the bit rate and opens the channel; its reading costs a
+    select and a read system call per byte (~25 per frame, most of the wheel reader's CPU),
+    and its line parser raises ``IndexError`` on a damaged short line (losing the frames read
+    before it). ``read_frames(timeout)`` reads what the port holds in one call
+    (``drivers.serial_port``; pyserial URLs too) and returns the frames completed, damaged lines
+    counted in the framer's statistics; ``bus.recv()`` is served from the same. It uses
+    python-can's ``serialPortOrig``, hence the pinned major version.
     """
-    from can import CanOperationError
+    from can import CanOperationError, Message
     from can.interfaces.slcan import slcanBus
 
     class ChunkedSlcanBus(slcanBus):
-        _poll_fd: int | None = None
-        _poll: select.poll
+        def __init__(self, channel: str, *, framer: SlcanFramer | None = None,
+                     **kwargs: Any) -> None:
+            self.framer = framer if framer is not None else SlcanFramer()
+            self._pending: deque[CanFrame] = deque()
+            super().__init__(channel, **kwargs)
+            self._port = PortReader(self.serialPortOrig)
 
-        def _read(self, timeout: float | None) -> str | None:
-            fd = getattr(self.serialPortOrig, "fd", None)
-            if fd is None:
-                return super()._read(timeout)
-            buf: bytearray = self._buffer
-            if self._poll_fd != fd:
-                self._poll = select.poll()
-                self._poll.register(fd, select.POLLIN)
-                self._poll_fd = fd
-            deadline = None if timeout is None else time.monotonic() + timeout
-            while True:
-                ends = [i for i in (buf.find(b"\r"), buf.find(b"\a")) if i >= 0]
-                if ends:
-                    end = min(ends) + 1
-                    line = bytes(buf[:end])
-                    del buf[:end]
-                    return line.decode()  # not ASCII: ValueError, a damaged frame
-                if len(buf) > _SLCAN_MAX_LINE:
-                    buf.clear()
-                    raise ValueError("SLCAN line without terminator")
-                left = None if deadline is None else max(0.0, deadline - time.monotonic()) * 1e3
-                if not self._poll.poll(left):
-                    return None
-                try:
-                    data = os.read(fd, 4096)
-                except BlockingIOError:
-                    continue
-                if not data:
-                    raise CanOperationError("SLCAN port readable but returned no data")
-                buf += data
+        def read_frames(self, timeout: float) -> list[CanFrame]:
+            """Frames completed within ``timeout`` s; ``LinkLost`` when the adapter is gone."""
+            frames = list(self._pending)
+            self._pending.clear()
+            return frames + self.framer.feed(self._port.read(0.0 if frames else timeout))
+
+        def flush(self) -> None:
+            self.framer.reset()
+            self._pending.clear()
+            super().flush()
+
+        def _recv_internal(self, timeout: float | None) -> tuple[Message | None, bool]:
+            if not self._pending:
+                try:  # None (block) in slices: python-can's recv() calls again
+                    self._pending.extend(self.read_frames(1.0 if timeout is None else timeout))
+                except LinkLost as exc:
+                    raise CanOperationError(str(exc)) from exc
+            if not self._pending:
+                return None, False
+            fid, extended, data = self._pending.popleft()
+            return Message(arbitration_id=fid, is_extended_id=extended, data=data,
+                           timestamp=time.time()), False
 
     return ChunkedSlcanBus

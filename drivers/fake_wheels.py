@@ -8,7 +8,7 @@ change, valid bits set). Looping over the stream continues the counts.
 As an SLCAN adapter on a pseudo-terminal it answers ``\\r`` to every command (``V``/``N`` also
 get a version/serial number, as real adapters do), sends nothing until the channel is opened
 (``O`` or ``L``) and stops at ``C``; frames go out as ``t1A08<16 hex digits>\\r``, which
-python-can's own ``slcan`` interface reads. ``frames()`` gives (id, payload) pairs for an
+python-can's own ``slcan`` interface reads. ``frames()`` gives (id, extended, payload) for an
 in-process python-can bus (``virtual``). Sample faults: ``invalid_rate`` clears a valid bit,
 ``counter_jump_rate`` skips the rolling counter.
 """
@@ -21,7 +21,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from drivers.fake_base import Faults
-from drivers.wheels_can import FRAME_WIRE_S, WheelCodec, WheelSignals
+from drivers.slcan import encode_line
+from drivers.wheels_can import FRAME_WIRE_S, CanFrame, WheelCodec, WheelSignals
 
 DIR_STANDSTILL, DIR_FORWARD, DIR_REVERSE = 0, 1, 2
 
@@ -52,8 +53,8 @@ class FakeWheels:
     def times(self) -> NDArray[np.float64]:
         return self._times
 
-    def frames(self, i0: int, i1: int) -> list[tuple[int, bytes]]:
-        """(arbitration id, payload) of samples ``i0 .. i1-1``."""
+    def frames(self, i0: int, i1: int) -> list[CanFrame]:
+        """(arbitration id, extended, payload) of samples ``i0 .. i1-1``."""
         n = self._counts.shape[0]
         f = self.faults
         out = []
@@ -71,7 +72,7 @@ class FakeWheels:
                 self._counter_skip += 1 + int(self.rng.integers(1, 8))
             payload = self.codec.encode(i + self._counter_skip, int(counts[0]), int(counts[1]),
                                         lv, rv, dirs[0], dirs[1])
-            out.append((self.codec.frame_id, payload))
+            out.append((self.codec.frame_id, self.codec.is_extended, payload))
         return out
 
     def chunk(self, i0: int, i1: int) -> bytes:
@@ -79,12 +80,7 @@ class FakeWheels:
         frames = self.frames(i0, i1)  # generated even when closed: the node keeps counting
         if not self.opened:
             return b""
-        ext = self.codec.is_extended
-        lines = []
-        for fid, data in frames:
-            head = f"T{fid:08X}" if ext else f"t{fid:03X}"
-            lines.append(f"{head}{len(data):d}{data.hex().upper()}\r")
-        return "".join(lines).encode("ascii")
+        return b"".join(encode_line(*frame) for frame in frames)
 
     def command(self, data: bytes) -> bytes:
         """Replies to the host's SLCAN commands (each terminated by ``\\r``)."""

@@ -11,6 +11,13 @@ rolling-counter gap (or repeat), an invalid bit or an ``INVALID`` direction brea
 chain: that frame's reading has ``valid=False`` and the next good frame starts a new chain. The
 codec has no clock; the transport divides by the frame period.
 
+A frame is the message only with its identifier *and* its identifier format (11-bit standard
+or 29-bit extended, from the DBC): an extended frame never aliases a standard one. With
+``max_step_ticks`` (what the top speed allows in one frame period, ``max_step_ticks_at``) a
+delta beyond it is physically impossible: the reading is invalid and counted in
+``out_of_range``, and the next delta starts from its counts (an encoder that jumped once is
+read again at the next frame).
+
 Checksums (``checksum_kind``): ``'sum8-id'`` (default DBC: 0xFF XOR the byte sum of the other
 payload bytes and both identifier bytes, mod 256), ``'xor8'`` (XOR of the other payload bytes),
 ``'none'``.
@@ -18,6 +25,7 @@ payload bytes and both identifier bytes, mod 256), ``'xor8'`` (XOR of the other 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 from importlib import resources
@@ -28,6 +36,10 @@ from drivers.stats import CodecStats
 
 if TYPE_CHECKING:
     from cantools.database.can import Signal
+
+#: One CAN data frame as the codecs pass it: (arbitration id, extended (29-bit) id, payload).
+#: The extended flag is part of the identity: 0x1A0 extended is not the standard 0x1A0.
+CanFrame = tuple[int, bool, bytes]
 
 DEFAULT_DBC = "rear_wheels.dbc"
 DIRECTION_INVALID = 3
@@ -125,10 +137,18 @@ class WheelReading:
     valid: bool
 
 
+def max_step_ticks_at(speed_mps: float, wheel_radius_m: float, ticks_per_rev: int,
+                      frame_s: float) -> int:
+    """The most ticks a wheel can turn in one frame period at ``speed_mps`` (+10 %: the node's
+    frame rate is only nominal, and a real top speed is not exact)."""
+    return math.ceil(speed_mps / (2 * math.pi * wheel_radius_m) * ticks_per_rev * frame_s * 1.1)
+
+
 class WheelCodec:
     """Decoder/encoder of the wheel-tick message, compiled from a DBC."""
 
-    def __init__(self, dbc: str | Path | None = None, signals: WheelSignals | None = None) -> None:
+    def __init__(self, dbc: str | Path | None = None, signals: WheelSignals | None = None, *,
+                 max_step_ticks: int | None = None) -> None:
         from cantools.database.can import Database
 
         self.signals = sig = signals or WheelSignals()
@@ -184,6 +204,7 @@ class WheelCodec:
         self.tick_modulus = 1 << left.length
         self.counter_modulus = 1 << self.counter.length if self.counter else 0
         self.scale = left.scale
+        self.max_step_ticks = max_step_ticks
         self.stats = CodecStats()
         self._prev: tuple[int, int, int] | None = None  # counter, left raw, right raw
 
@@ -204,18 +225,19 @@ class WheelCodec:
     def reset(self) -> None:
         self._prev = None
 
-    def feed(self, frames: Iterable[tuple[int, bytes]]) -> list[WheelReading]:
-        """Readings for (arbitration id, payload) frames; other identifiers are ignored."""
+    def feed(self, frames: Iterable[CanFrame]) -> list[WheelReading]:
+        """Readings for (arbitration id, extended, payload) frames; other frames are ignored."""
         out = []
-        for fid, data in frames:
-            r = self.feed_frame(fid, data)
+        for fid, extended, data in frames:
+            r = self.feed_frame(fid, extended, data)
             if r is not None:
                 out.append(r)
         return out
 
-    def feed_frame(self, arbitration_id: int, data: bytes) -> WheelReading | None:
+    def feed_frame(self, arbitration_id: int, is_extended: bool, data: bytes
+                   ) -> WheelReading | None:
         """The reading of one frame, or None when it is not ours or fails its checksum."""
-        if arbitration_id != self.frame_id:
+        if arbitration_id != self.frame_id or is_extended != self.is_extended:
             return None
         st = self.stats
         st.bytes += len(data)
@@ -258,6 +280,10 @@ class WheelCodec:
             dl -= mod
         if dr >= half:
             dr -= mod
+        limit = self.max_step_ticks
+        if limit is not None and (abs(dl) > limit or abs(dr) > limit):
+            st.out_of_range += 1
+            return WheelReading(c, lt, rt, 0, 0, False)
         return WheelReading(c, lt, rt, dl, dr, True)
 
     # -- encoding -----------------------------------------------------------------------------

@@ -107,7 +107,7 @@ def main() -> None:
     def can_run() -> int:
         codec = WheelCodec()
         feed = codec.feed_frame
-        return sum(1 for fid, d in frames if feed(fid, d) is not None)
+        return sum(1 for fid, d in frames if feed(fid, False, d) is not None)
 
     report("wheels feed_frame() (DBC-compiled)", median_rate(n, can_run), 100, 50_000)
     try:

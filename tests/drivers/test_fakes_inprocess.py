@@ -78,7 +78,7 @@ def test_fake_wheels_slcan_protocol(streams: Streams) -> None:
     lines = text.split("\r")[:-1]
     assert len(lines) == 3 and all(x.startswith("t1A08") and len(x) == 21 for x in lines)
     codec = WheelCodec()
-    out = codec.feed((int(x[1:4], 16), bytes.fromhex(x[5:])) for x in lines)
+    out = codec.feed((int(x[1:4], 16), False, bytes.fromhex(x[5:])) for x in lines)
     assert [r.counter for r in out] == [5, 6, 7]
     assert out[1].left_ticks == int(np.floor(streams.ticks[6, 1])) % 65536
 

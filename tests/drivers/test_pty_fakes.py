@@ -25,6 +25,7 @@ from drivers.kvh import KvhMode
 from drivers.mounting import Mounting
 from drivers.pty_link import PtyLink
 from drivers.serial_transport import DmarsReader, KvhReader
+from drivers.slcan import encode_line
 from drivers.streams import Streams, synthetic
 from drivers.wheels_can import WheelCodec
 
@@ -202,7 +203,7 @@ def test_python_can_slcan_reads_the_fake_node(streams: Streams, runner_factory: 
     assert len(msgs) > 40
     assert all(m.arbitration_id == 0x1A0 and m.dlc == 8 for m in msgs)
     codec = WheelCodec()
-    readings = codec.feed((m.arbitration_id, bytes(m.data)) for m in msgs)
+    readings = codec.feed((m.arbitration_id, m.is_extended_id, bytes(m.data)) for m in msgs)
     assert len(readings) == len(msgs) and codec.stats.checksum_failures == 0
     assert sum(r.valid for r in readings) == len(readings) - 1
 
@@ -245,11 +246,14 @@ def test_wheel_reader_on_a_virtual_bus(streams: Streams) -> None:
     try:
         assert reader.read(0.01) == []  # opens the bus
         fake = FakeWheels(streams.ticks)
-        for fid, data in fake.frames(0, 50):
-            sender.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False))
+        for fid, ext, data in fake.frames(0, 50):
+            sender.send(can.Message(arbitration_id=fid, data=data, is_extended_id=ext))
         sender.send(can.Message(arbitration_id=0x20000080, is_error_frame=True,
                                 is_extended_id=True))
         sender.send(can.Message(arbitration_id=0x123, data=b"\x01"))  # someone else's frame
+        # the wheel id in 29-bit form is someone else's frame too
+        sender.send(can.Message(arbitration_id=0x1A0, data=fake.frames(50, 51)[0][2],
+                                is_extended_id=True))
         out = collect(reader.read, 0.2)
     finally:
         sender.shutdown()
@@ -275,8 +279,8 @@ def test_socketcan_vcan() -> None:
     sender = can.Bus(interface="socketcan", channel="vcan0")
     try:
         reader.read(0.01)
-        for fid, data in FakeWheels(synthetic(5.0).ticks).frames(0, 20):
-            sender.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False))
+        for fid, ext, data in FakeWheels(synthetic(5.0).ticks).frames(0, 20):
+            sender.send(can.Message(arbitration_id=fid, data=data, is_extended_id=ext))
         assert len(collect(reader.read, 0.3)) == 20
     finally:
         sender.shutdown()
@@ -351,9 +355,9 @@ def test_kvh_stamps_stay_on_the_line_grid_when_lines_are_damaged(
 
 
 def test_chunked_slcan_reads_lines_cut_anywhere(streams: Streams) -> None:
-    """The wheel reader's SLCAN bus: frames cut across reads, OK/error replies between them, and
-    an unterminated run of garbage (a ValueError, as python-can's own parser raises for a
-    damaged line) give exactly the frames that were sent."""
+    """The wheel reader's SLCAN bus: frames cut across reads, OK/error replies between them,
+    damaged lines (python-can's own parser raises IndexError for ``t1A``) and an unterminated
+    run of garbage give exactly the frames that were sent, the damage counted, nothing raised."""
     import tty
 
     from drivers.can_transport import _chunked_slcan_bus
@@ -361,32 +365,50 @@ def test_chunked_slcan_reads_lines_cut_anywhere(streams: Streams) -> None:
     master, slave = os.openpty()
     tty.setraw(slave)
     frames = list(FakeWheels(streams.ticks).frames(0, 40))
-    lines = [b"t%03X%d%s\r" % (fid, len(data), data.hex().upper().encode())
-             for fid, data in frames]
-    text = b"\r\a".join(lines[:20]) + b"x" * 300 + b"\r" + b"".join(lines[20:])
+    lines = [encode_line(*f) for f in frames]
+    text = (b"\r\a".join(lines[:20]) + b"t1A\r" + b"x" * 300 + b"\r" + b"T1A08\r\xff\r"
+            + b"".join(lines[20:]))
     bus = _chunked_slcan_bus()(channel=os.ttyname(slave), sleep_after_open=0)
     try:
         os.read(master, 4096)  # the host's open commands
         rng = np.random.default_rng(4)
         cuts = np.sort(rng.choice(np.arange(1, len(text)), 60, replace=False)).tolist()
-        msgs, damaged = [], 0
+        msgs = []
         for a, b in itertools.pairwise([0, *cuts, len(text)]):
             os.write(master, text[a:b])
-            while True:
-                try:
-                    m = bus.recv(0.02)
-                except ValueError:
-                    damaged += 1
-                    continue
-                if m is None:
-                    break
-                msgs.append((m.arbitration_id, bytes(m.data)))
+            while (m := bus.recv(0.02)) is not None:
+                msgs.append((m.arbitration_id, m.is_extended_id, bytes(m.data)))
     finally:
         bus.shutdown()
         os.close(master)
         os.close(slave)
-    assert damaged >= 1
     assert msgs == frames
+    st = bus.framer.stats
+    assert st.checksum_failures == 3 and st.resyncs == 1  # t1A, T1A08, \xff; the x run
+
+
+def test_wheel_reader_keeps_frames_read_with_a_damaged_line(streams: Streams,
+                                                            tmp_path: Path) -> None:
+    """A short SLCAN line used to raise IndexError out of read() (python-can's parser), losing
+    the frames read before it in that call and logging a traceback in the daemon."""
+    import tty
+
+    master, slave = os.openpty()
+    tty.setraw(master)
+    tty.setraw(slave)
+    reader = WheelReader("slcan", os.ttyname(slave))
+    try:
+        assert reader.read(0.05) == []  # opens
+        frames = FakeWheels(streams.ticks).frames(0, 4)
+        lines = [encode_line(*f) for f in frames]
+        os.write(master, lines[0] + lines[1] + b"t1A\r" + lines[2] + b"t1A0\r" + lines[3])
+        out = collect(reader.read, 0.2)
+    finally:
+        reader.close()
+        os.close(master)
+        os.close(slave)
+    assert len(out) == 4 and [s.valid for s in out] == [False, True, True, True]
+    assert reader.health().checksum_failures == 2
 
 
 def test_runner_writes_a_sample_when_its_frame_would_be_off_the_line(
