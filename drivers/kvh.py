@@ -25,6 +25,7 @@ that command a mode (the letter three times) and reads what follows in that mode
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 from dataclasses import dataclass
@@ -144,8 +145,8 @@ class _DspCodec:
 # checksum the shape is the only integrity check: a line with a byte dropped, added or turned
 # into another character class (most damage) no longer has it. Lines are still cut at "\n",
 # not by position, so damage costs only the lines it touches.
-_LINE = re.compile(rb" *(-?(?:0|[1-9][0-9]*)\.[0-9]{6})   ([01])\r\n")
-_LINE_BYTES = 21
+_LINE = re.compile(rb" *(-?(?:0|[1-9][0-9]*)\.[0-9]{6})   ([01])\r")
+_LINE_BYTES = 20  # without the newline the lines are cut at
 _MAX_LINE = 64  # longer without a newline: garbage, dropped as one resync
 
 
@@ -174,32 +175,38 @@ class DspAsciiCodec(_DspCodec):
         mode = self.mode
         match = _LINE.fullmatch
         chain = self._chain
+        dropped = self._lines.DROPPED
+        limit = self.max_rate_deg_s if mode is KvhMode.RATE else self.max_step_deg
+        angle, rate = mode is KvhMode.ANGLE, mode is KvhMode.RATE
+        nan, size = math.nan, _LINE_BYTES
         for line in self._lines.split(data):
-            m = match(line) if len(line) == _LINE_BYTES else None
+            m = match(line) if len(line) == size else None
             if m is None:
-                if line.strip(b" \r\n\0"):  # blank lines (a stray terminator) are no line
+                if line is dropped:  # over-long, counted by the splitter
+                    chain.reset()
+                elif line.strip(b" \r\0"):
                     st.checksum_failures += 1
-                st.dropped_bytes += len(line)
-                chain.reset()
+                    st.dropped_bytes += len(line) + 1
+                    chain.reset()
+                else:  # a blank line (a stray terminator) is no line
+                    st.dropped_bytes += len(line) + 1
                 continue
             v = float(m[1])
-            if mode is KvhMode.RATE:
-                if abs(v) > self.max_rate_deg_s:
-                    self._out_of_range(len(line))
-                    continue
-                reading = KvhReading(mode, v * _DEG, math.nan, m[2] == b"1")
-            elif mode is KvhMode.INCREMENT:
-                if abs(v) > self.max_step_deg:
-                    self._out_of_range(len(line))
-                    continue
-                reading = KvhReading(mode, v * _DEG, v * _DEG, m[2] == b"1")
-            else:
-                if abs(v) > 360.0 or not chain.plausible(v, self.max_step_deg):
-                    self._out_of_range(len(line))
+            valid = m[2] == b"1"
+            if angle:
+                if not (-360.0 <= v <= 360.0 and chain.plausible(v, limit)):
+                    self._out_of_range(len(line) + 1)
                     continue
                 value, delta = chain.step(v)
-                reading = KvhReading(mode, value, delta, m[2] == b"1")
-            if not reading.valid:
+                reading = KvhReading(mode, value, delta, valid)
+            elif not -limit <= v <= limit:
+                self._out_of_range(len(line) + 1)
+                continue
+            elif rate:
+                reading = KvhReading(mode, v * _DEG, nan, valid)
+            else:
+                reading = KvhReading(mode, v * _DEG, v * _DEG, valid)
+            if not valid:
                 st.invalid_flags += 1
             st.frames += 1
             out.append(reading)
@@ -337,28 +344,32 @@ class DspBinaryCodec(_DspCodec):
         raw -= (raw & 0x2000000) << 1
         t = self._type
         mode = _MODE_OF[t]
-        deg = (raw * _LSB_DEG[t]).tolist()
-        cnts = ((words >> 29) & 3).tolist()
-        limit = self.max_rate_deg_s if t == 0 else self.max_step_deg
-        chain = self._chain
-        for v, ok, c in zip(deg, (words >> 31).astype(bool).tolist(), cnts, strict=True):
-            if t == 2:
+        deg = raw * _LSB_DEG[t]
+        valid = (words >> 31).astype(bool)
+        cnts = (words >> 29) & 3
+        if t == 2:  # integrated: each angle checked against the one before, in order
+            chain, limit = self._chain, self.max_step_deg
+            for v, ok, c in zip(deg.tolist(), valid.tolist(), cnts.tolist(), strict=True):
                 if not chain.plausible(v, limit):
                     self._out_of_range(4)
                     continue
                 value, delta = chain.step(v)
-                reading = KvhReading(mode, value, delta, ok, c)
-            elif abs(v) > limit:
-                self._out_of_range(4)
-                continue
-            elif t == 0:
-                reading = KvhReading(mode, v * _DEG, math.nan, ok, c)
-            else:
-                reading = KvhReading(mode, v * _DEG, v * _DEG, ok, c)
-            st.frames += 1
-            if not ok:
-                st.invalid_flags += 1
-            out.append(reading)
+                st.frames += 1
+                st.invalid_flags += not ok
+                out.append(KvhReading(mode, value, delta, ok, c))
+            return
+        keep = np.abs(deg) <= (self.max_rate_deg_s if t == 0 else self.max_step_deg)
+        rejected = int(keep.shape[0] - np.count_nonzero(keep))
+        if rejected:
+            st.out_of_range += rejected
+            st.dropped_bytes += 4 * rejected
+            deg, valid, cnts = deg[keep], valid[keep], cnts[keep]
+        st.frames += int(deg.shape[0])
+        st.invalid_flags += int(deg.shape[0] - np.count_nonzero(valid))
+        rad = (deg * _DEG).tolist()
+        second = itertools.repeat(math.nan) if t == 0 else rad  # rate: no delta
+        out.extend(map(KvhReading, itertools.repeat(mode), rad, second, valid.tolist(),
+                       cnts.tolist()))
 
     def encode(self, value: float, valid: bool = True, mode: KvhMode | str | None = None,
                counter: int = 0) -> bytes:

@@ -4,7 +4,8 @@ No I/O. ``SlcanFramer.feed(bytes)`` returns the data frames completed so far as
 ``(arbitration_id, is_extended, payload)``; ``encode_line`` gives an adapter's line for one
 frame (the fake adapter's). Lines end in CR; an adapter answers a command with CR (OK) or BEL
 (error), ``z``/``Z`` (sent), ``V``/``v``/``N``/``F`` plus a few characters (version, serial
-number, status): those are no frames and are skipped.
+number, status): those are no frames and are skipped. (A BEL is no frame's end, but a line cut
+by one is read like one cut by CR.)
 
 A frame line is checked exactly — ``t``/``r`` + 3 hex digits (≤ 0x7FF), ``T``/``R`` + 8 (≤
 0x1FFFFFFF), the length digit (0-8), twice that many hex digits of payload (none for the remote
@@ -37,9 +38,8 @@ _FD_BYTES = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
 _REPLY = re.compile(rb"[zZ]?|[Vv][0-9A-Za-z]{4}|N[0-9A-Za-z]{4}|F[0-9A-Fa-f]{2}")
 _HEX = re.compile(rb"[0-9A-Fa-f]*")
 _STAMP_DIGITS = 4
-#: The longest line: an extended CAN FD frame of 64 bytes with a time stamp, and its CR.
-MAX_LINE = 1 + 8 + 1 + 2 * 64 + _STAMP_DIGITS + 1
-_CR = 13
+#: The longest line: an extended CAN FD frame of 64 bytes with a time stamp (and its CR).
+MAX_LINE = 1 + 8 + 1 + 2 * 64 + _STAMP_DIGITS
 
 
 class SlcanFramer:
@@ -57,30 +57,29 @@ class SlcanFramer:
         """Data frames completed by ``data`` (any bytes; never raises)."""
         out: list[CanFrame] = []
         st = self.stats
+        dropped = self._lines.DROPPED
         for line in self._lines.split(data):
-            if not line:  # an over-long line, counted by the splitter
+            if line is dropped:  # an over-long line, counted by the splitter
                 continue
             frame = _parse(line)
             if frame is False:
                 st.checksum_failures += 1
-                st.dropped_bytes += len(line)
+                st.dropped_bytes += len(line) + 1
             elif frame is not None:
                 out.append(frame)
         return out
 
 
-def _parse(line: bytes) -> CanFrame | Literal[False] | None:
-    """The data frame on ``line`` (CR or BEL included); None for a reply or a remote frame;
-    False for a damaged line."""
-    body = line[:-1]
+def _parse(body: bytes) -> CanFrame | Literal[False] | None:
+    """The data frame on a line (without its CR or BEL); None for a reply to a command or a
+    remote frame; False for a damaged line."""
     kind = _KINDS.get(body[0]) if body else None
     if kind is None:
-        # a reply to a command (BEL alone: the adapter refused one)
-        return None if _REPLY.fullmatch(body) and (line[-1] == _CR or not body) else False
+        return None if _REPLY.fullmatch(body) else False
     id_digits, extended, remote, fd = kind
     head = 1 + id_digits
     n = len(body)
-    if line[-1] != _CR or n <= head or not _HEX.fullmatch(body, 1):
+    if n <= head or not _HEX.fullmatch(body, 1):
         return False
     code = int(body[head:head + 1], 16)
     if fd:
