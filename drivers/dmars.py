@@ -11,21 +11,35 @@ Framing (the same decisions whatever way the stream is cut into chunks):
 2. walking the checksum-valid candidates in order, a candidate overlapping an accepted frame is
    skipped; with ``confirm_by_counter`` (weak 8-bit XOR) a candidate is accepted when its counter
    continues the last accepted frame's by 1..``max_gap``, or — without such a frame, after a
-   counter jump or a device restart — when another valid candidate within ``lock_window`` bytes
-   continues *its* counter (two consistent frames make a lock) and no candidate in that window
-   continues the old counter. A random frame passes the XOR one time in 256 but also has to hit
-   a 32-bit counter, so random bytes give no frames;
-3. a run of frames back to back with counters +1 is accepted in one step (the common case).
+   counter jump or a device restart — when it starts a chain of ``lock_frames`` (3) valid
+   candidates, each continuing the one before by 1..``lock_gap`` within ``lock_window`` bytes,
+   and no candidate in that window continues the old counter. A random frame passes the XOR
+   one time in 256 and must also hit a 32-bit counter; noise rich in sync bytes (0x7E) has
+   "counters" like 0x7E7E7E7E that continue each other, which one confirming frame did not
+   resist and a chain of three does;
+3. a run of frames back to back with counters +1 is accepted in one step (the common case);
+4. the last frame of a run — one that no frame continuing it follows back to back — is
+   rejected when it is a straddle: a frame cut short whose tail holds the head of the next
+   frame (sync byte, then that frame's counter), which passes the XOR one time in 256 with a
+   continuing counter and wrong values (``_straddles``). The next frame, at the sync byte in
+   its tail, is then read as usual. A frame cut by its checksum byte alone whose checksum was
+   the sync value decodes whole (it is that frame) and costs the next one.
+
+Decisions that need bytes not yet received wait for them (the buffer is kept from there).
 
 Statistics: ``checksum_failures`` counts frames whose sync was where the next frame was due but
-whose checksum failed; ``resyncs`` each time the decoder had to skip bytes after having been in
-step; ``counter_gaps`` each accepted frame whose counter did not continue by exactly one;
-``invalid_flags`` frames whose status says the sample is not good.
+whose checksum failed, or that were straddles; ``resyncs`` each time the decoder had to skip
+bytes after having been in step; ``counter_gaps`` each accepted frame whose counter did not
+continue by exactly one; ``invalid_flags`` frames whose status says the sample is not good.
 """
 
 from __future__ import annotations
 
+import bisect
+import functools
 import struct
+import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -53,6 +67,32 @@ def _unpacker(dtype: str) -> struct.Struct:
         raise ValueError(f"frame field dtype {dtype!r}: use an integer or float type")
     order = "<" if dt.byteorder == "|" else dt.byteorder  # single bytes have no order
     return struct.Struct(order + code)
+
+
+def _frame_unpacker(layout: FrameLayout, names: tuple[str, ...]
+                    ) -> tuple[struct.Struct, list[int]] | None:
+    """One ``struct`` for a whole frame (pad bytes around the fields) and where each of
+    ``names`` is in what it unpacks: one call per frame instead of one per field. None when
+    the fields overlap or mix byte orders."""
+    fmt: list[str] = []
+    slot: dict[str, int] = {}
+    order, end = "", 0
+    for f in sorted(layout.fields, key=lambda f: f.offset):
+        st = _unpacker(f.dtype)
+        byteorder = st.format[0]  # '<', '>' or '=' (native, standard sizes)
+        if byteorder == "=":
+            byteorder = "<" if sys.byteorder == "little" else ">"
+        if np.dtype(f.dtype).itemsize == 1:
+            byteorder = ""  # single bytes have no order
+        if f.offset < end or (byteorder and order and byteorder != order):
+            return None
+        order = byteorder or order
+        fmt.append("x" * (f.offset - end))
+        slot[f.name] = len(slot)
+        fmt.append(st.format[1:])
+        end = f.offset + st.size
+    fmt.append("x" * (layout.length - end))
+    return struct.Struct((order or "<") + "".join(fmt)), [slot[n] for n in names]
 
 
 @dataclass(slots=True)
@@ -117,12 +157,20 @@ class FrameCodec:
         self._sync = np.frombuffer(lay.sync, dtype=np.uint8)
         self._scales_g = np.array([lay.field(n).scale for n in GYRO_FIELDS])
         self._scales_a = np.array([lay.field(n).scale for n in ACCEL_FIELDS])
+        self._scales = [(n, lay.field(n).scale) for n in GYRO_FIELDS + ACCEL_FIELDS]
+        self._no_records = np.zeros(0, dtype=self._dtype)
         # Per-field unpackers for the one-frame path: counter, status, gyro, accel (scaled).
         names = ("counter", "status", *GYRO_FIELDS, *ACCEL_FIELDS)
         self._fields = [(_unpacker(lay.field(n).dtype), lay.field(n).offset,
                          lay.field(n).scale if n in GYRO_FIELDS + ACCEL_FIELDS else 1)
                         for n in names]
         self._counter, self._counter_offset = self._fields[0][:2]
+        whole = _frame_unpacker(lay, names)
+        # (the frame's struct, [(where each of names is in what it unpacks, its scale)])
+        self._whole = None if whole is None else (
+            whole[0], [(i, f[2]) for i, f in zip(whole[1], self._fields, strict=True)])
+        # a sync byte at 1 .. _inner_end - 1 may start a frame whose counter starts in this one
+        self._inner_end = lay.length - self._counter_offset
         self.stats = CodecStats()
         self._s = _State()
 
@@ -133,14 +181,14 @@ class FrameCodec:
         frame = self._append(data)
         if frame is not None:
             return [self._reading(frame)]
-        return self._decode().readings()
+        return self._readings(self._decode())
 
     def feed_block(self, data: bytes) -> ImuBlock:
         """As ``feed`` but as arrays (for replay and throughput)."""
         frame = self._append(data)
         if frame is not None:
             return self._block(np.frombuffer(frame, dtype=self._dtype))
-        return self._decode()
+        return self._block(self._decode())
 
     def _append(self, data: bytes) -> bytes | None:
         """Buffer ``data``; when the buffer is then exactly the next frame of a stream in step
@@ -163,6 +211,9 @@ class FrameCodec:
         counter = self._counter.unpack_from(frame, self._counter_offset)[0]
         if (counter - s.last) % lay.counter_modulus != 1:
             return None
+        if (frame.find(lay.sync, 1, self._inner_end) >= 0
+                and self._straddles(frame, counter, s.last, None, False) is not False):
+            return None  # the array path decides, with the bytes after the frame if need be
         self.stats.frames += 1
         s.last = counter
         buf.clear()
@@ -170,23 +221,75 @@ class FrameCodec:
 
     def _reading(self, frame: bytes) -> ImuReading:
         """One frame's reading without numpy (bit-identical to the array path: one multiply)."""
-        v = [st.unpack_from(frame, off)[0] * scale for st, off, scale in self._fields]
+        if self._whole is not None:
+            whole, at = self._whole
+            raw = whole.unpack(frame)
+            v = [raw[i] * scale for i, scale in at]
+        else:
+            v = [st.unpack_from(frame, off)[0] * scale for st, off, scale in self._fields]
         status = int(v[1])
         valid = (status & self.layout.valid_mask) == self.layout.valid_value
         if not valid:
             self.stats.invalid_flags += 1
         return ImuReading(int(v[0]), status, v[2], v[3], v[4], v[5], v[6], v[7], valid)
 
-    def _decode(self) -> ImuBlock:
-        """The general path: every candidate frame in the buffer, decided with numpy."""
+    def _straddles(self, frame: bytes, counter: int, last: int | None,
+                   follow: Callable[[int], int | None] | None, followed_known: bool
+                   ) -> bool | None:
+        """Whether ``frame`` (counter ``counter``, the last accepted before it ``last``) is a
+        truncated frame with the head of the next one in its tail; None when the bytes that
+        settle it have not arrived. Asked only of a frame that no frame continuing it follows
+        back to back (``followed_known``: the place of such a frame has arrived; a frame so
+        followed is genuine).
+
+        A frame cut short and followed by the next passes the 8-bit XOR one time in 256 as a
+        straddle of the two: with the first one's counter (cut after it) or a mix of both (cut
+        inside it) — a continuing counter, and wrong values. Its tail then holds a sync byte
+        and the next frame's counter: all of it (cut at byte 14 or before), continuing the
+        straddle's own counter or ``last`` (the mixed case); or only its first bytes (cut at
+        15-17), those of ``counter + 1``. A genuine frame ends like that by chance (a sync value
+        as its last data byte, a checksum equal to the counter's top byte): there the frame that
+        starts in the tail settles it (``follow(offset)``: its counter if valid, -1 if not,
+        None before its bytes arrive) — a straddle when it is valid and continues the counter.
+        """
+        lay = self.layout
+        sync, co, end = lay.sync, self._counter_offset, self._inner_end
+        i = frame.find(sync, 1, end)
+        if i < 0 or not lay.confirm_by_counter:
+            return False  # (a strong checksum passes no straddle)
+        mod, gap, unpack = lay.counter_modulus, lay.max_gap, self._counter
+        size = unpack.size
+        verdict: bool | None = False
+        while i >= 0 and verdict is not True:
+            tail = frame[i + co:i + co + size]
+            if len(tail) == size:
+                x = unpack.unpack(tail)[0]
+                if 0 < (x - counter) % mod <= gap or (
+                        last is not None and 0 < (x - last) % mod <= gap):
+                    verdict = True
+            elif tail == unpack.pack((counter + 1) % mod)[:len(tail)]:
+                inner = None if follow is None else follow(i)
+                if inner is None:
+                    verdict = None
+                elif inner >= 0 and 0 < (inner - counter) % mod <= gap:
+                    verdict = True
+            i = frame.find(sync, i + 1, end)
+        if verdict and not followed_known:
+            return None  # it may yet be followed, which would make it genuine
+        return verdict
+
+    def _decode(self) -> NDArray[np.void]:
+        """The general path: every candidate frame in the buffer, decided with numpy; the
+        records of the frames accepted."""
         s = self._s
         lay = self.layout
         n = len(s.buf)
         length = lay.length
         last_start = n - length
         if last_start < 0:
-            return ImuBlock.empty()
-        arr = np.frombuffer(bytes(s.buf), dtype=np.uint8)
+            return self._no_records
+        raw = bytes(s.buf)
+        arr = np.frombuffer(raw, dtype=np.uint8)
         mask = arr[: last_start + 1] == self._sync[0]
         for k in range(1, len(self._sync)):
             mask &= arr[k: last_start + 1 + k] == self._sync[k]
@@ -197,25 +300,28 @@ class FrameCodec:
         pos_v = cand[ok]
         recs = np.ascontiguousarray(rows[ok]).view(self._dtype).ravel()
         counters = recs["counter"].astype(np.int64)
-        keep_from, chosen = self._walk(pos_v, counters, failed, n)
+        keep_from, chosen = self._walk(pos_v, counters, failed, n, raw)
         if keep_from > 0:
             # bytes leaving the buffer outside accepted frames were dropped
             del s.buf[:keep_from]
         if not chosen:
-            return ImuBlock.empty()
+            return self._no_records
+        if len(chosen) == 1 and chosen[0] == (0, pos_v.shape[0] - 1):
+            return recs  # all of them (a clean stream)
         sel = np.zeros(pos_v.shape[0], dtype=bool)
         for k, e in chosen:
             sel[k: e + 1] = True
-        return self._block(recs[sel])
+        return recs[sel]
 
     def _walk(self, pos: NDArray[np.int64], cnt: NDArray[np.int64], failed: NDArray[np.int64],
-              n: int) -> tuple[int, list[tuple[int, int]]]:
+              n: int, raw: bytes) -> tuple[int, list[tuple[int, int]]]:
         """Choose frames among the checksum-valid candidates; return (bytes to discard, runs)."""
         lay = self.layout
         s = self._s
         st = self.stats
         length = lay.length
         mod = lay.counter_modulus
+        window = lay.lock_window
         m = pos.shape[0]
         if m > 1:
             chain = (pos[1:] == pos[:-1] + length) & ((cnt[1:] - cnt[:-1]) % mod == 1)
@@ -224,61 +330,104 @@ class FrameCodec:
             breaks = np.zeros(0, np.int64)
         pos_l = pos.tolist()
         cnt_l = cnt.tolist()
+
+        def follow(p: int, i: int) -> int | None:
+            """The counter of a valid frame at ``p + i``, -1 for none, None: not here yet."""
+            q = p + i
+            if q + length > n:
+                return None
+            j = bisect.bisect_left(pos_l, q)
+            return cnt_l[j] if j < m and pos_l[j] == q else -1
+
         chosen: list[tuple[int, int]] = []
+        straddles: set[int] = set()
         expect = 0  # where the next frame is due (valid when s.in_step)
         k = 0
         stop: int | None = None
         while k < m:
             p = pos_l[k]
             if p < expect:
-                k = int(np.searchsorted(pos, expect))
+                k = bisect.bisect_left(pos_l, expect)
                 continue
             c = cnt_l[k]
             last = s.last
             accept = False
-            continues = last is not None and 0 < (c - last) % mod <= lay.max_gap
-            if continues or not lay.confirm_by_counter:
+            if k in straddles:
+                if s.in_step and p == expect:
+                    st.checksum_failures += 1
+            elif ((last is not None and 0 < (c - last) % mod <= lay.max_gap)
+                  or not lay.confirm_by_counter):
                 accept = True
             else:
-                complete = p + lay.lock_window + length <= n
-                hi = int(np.searchsorted(pos, p + lay.lock_window, side="right"))
+                # without a continuing counter (first lock, after a jump or a restart) a frame
+                # needs lock_frames - 1 more, each continuing the one before within the lock
+                # window; and, if there was a lock, no frame in the window continuing the old
+                # counter. Found is final; not found only once the bytes it could use are here.
                 if last is not None:
-                    # a frame further on that continues the old counter wins over this one
-                    d_last = (cnt[k + 1:hi] - last) % mod
-                    if np.any((d_last > 0) & (d_last <= lay.max_gap)):
+                    hi = bisect.bisect_right(pos_l, p + window)
+                    if any(0 < (cnt_l[j] - last) % mod <= lay.max_gap for j in range(k + 1, hi)):
                         k += 1
                         continue
-                lo = int(np.searchsorted(pos, p + length))
-                d = (cnt[lo:hi] - c) % mod
-                confirmed = bool(np.any((d > 0) & (d <= lay.max_gap)))
-                if confirmed and (complete or last is None):
+                if self._locks(k, pos_l, cnt_l, lay.lock_frames - 1) and (
+                        last is None or p + window + length <= n):
                     accept = True
-                elif not complete:
+                elif p + (lay.lock_frames - 1) * window + length > n:
                     stop = p  # cannot decide before more bytes arrive
                     break
             if not accept:
                 k += 1
                 continue
+            bi = int(np.searchsorted(breaks, k))
+            e = int(breaks[bi]) if bi < breaks.shape[0] else m - 1
+            # the run's last frame is followed by none that continues it: is it a straddle?
+            pe = pos_l[e]
+            verdict = self._straddles(raw[pe:pe + length], cnt_l[e],
+                                      cnt_l[e - 1] if e > k else last,
+                                      functools.partial(follow, pe), pe + 2 * length <= n)
+            if verdict is None and e == k:
+                stop = pe  # settled by bytes still to come
+                break
+            if verdict is not False:
+                if verdict:
+                    straddles.add(e)  # skipped when the walk comes to it
+                else:
+                    stop = pe
+                if e == k:
+                    continue
+                e -= 1
             if p != expect:
                 self._lose_step(expect, failed)
             if s.last is not None and not s.in_step:
                 st.resyncs += 1
             if s.last is not None and (c - s.last) % mod != 1:
                 st.counter_gaps += 1
-            bi = int(np.searchsorted(breaks, k))
-            e = int(breaks[bi]) if bi < breaks.shape[0] else m - 1
             chosen.append((k, e))
             st.frames += e - k + 1
             s.last = cnt_l[e]
             s.in_step = True
             expect = pos_l[e] + length
             k = e + 1
+            if stop is not None:
+                break
         keep_from = stop if stop is not None else max(expect, n - length + 1)
         if keep_from > expect:
             self._lose_step(expect, failed)
         accepted_bytes = sum(pos_l[e] - pos_l[k] + length for k, e in chosen)
         st.dropped_bytes += keep_from - accepted_bytes
         return keep_from, chosen
+
+    def _locks(self, k: int, pos_l: list[int], cnt_l: list[int], more: int) -> bool:
+        """Whether ``more`` candidates follow candidate ``k``, each after the one before
+        (not overlapping it, within ``lock_window`` bytes) with a counter continuing its by
+        1..``lock_gap``."""
+        if more == 0:
+            return True
+        lay = self.layout
+        p, c, mod = pos_l[k], cnt_l[k], lay.counter_modulus
+        lo = bisect.bisect_left(pos_l, p + lay.length)
+        hi = bisect.bisect_right(pos_l, p + lay.lock_window)
+        return any(0 < (cnt_l[j] - c) % mod <= lay.lock_gap
+                   and self._locks(j, pos_l, cnt_l, more - 1) for j in range(lo, hi))
 
     def _lose_step(self, expect: int, failed: NDArray[np.int64]) -> None:
         s = self._s
@@ -287,6 +436,19 @@ class FrameCodec:
             if i < failed.shape[0] and failed[i] == expect:
                 self.stats.checksum_failures += 1
         s.in_step = False
+
+    def _readings(self, recs: NDArray[np.void]) -> list[ImuReading]:
+        """``_block(recs).readings()`` without the blocks (the same multiplies, so the same
+        bits)."""
+        if not recs.shape[0]:
+            return []
+        lay = self.layout
+        status = recs["status"]
+        valid = (status & lay.valid_mask) == lay.valid_value
+        self.stats.invalid_flags += int(valid.shape[0] - np.count_nonzero(valid))
+        values = [(recs[f].astype(np.float64) * scale).tolist() for f, scale in self._scales]
+        return list(map(ImuReading, recs["counter"].tolist(), status.tolist(), *values,
+                        valid.tolist()))
 
     def _block(self, recs: NDArray[np.void]) -> ImuBlock:
         lay = self.layout

@@ -51,7 +51,8 @@ class FrameLayout:
     or ``'crc32-mpeg2'`` (big-endian uint32 at ``checksum_offset`` over the bytes before it).
     ``counter_modulus``: the counter field wraps there. With ``confirm_by_counter`` a frame is
     only accepted when its counter continues the previous frame's (by 1 to ``max_gap`` steps)
-    or, without lock, when another valid frame within ``lock_window`` bytes continues it.
+    or, without lock, when it starts a chain of ``lock_frames`` valid frames, each within
+    ``lock_window`` bytes of the one before and continuing its counter by 1 to ``lock_gap``.
     ``valid_mask``/``valid_value``: ``status & mask == value`` means the device says the sample
     is good. ``baudrate`` is the serial default.
     """
@@ -70,6 +71,8 @@ class FrameLayout:
     baudrate: int
     max_gap: int = 200
     lock_window: int = 0
+    lock_frames: int = 3
+    lock_gap: int = 200
 
     def field(self, name: str) -> Field:
         for f in self.fields:

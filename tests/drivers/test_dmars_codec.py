@@ -54,10 +54,10 @@ def test_vector_encodes_byte_exact() -> None:
 
 
 def test_vector_decodes() -> None:
-    # alone the frame has no confirming neighbour; the next frame (counter 1001) confirms it
-    nxt = FrameCodec().encode(1001, 0x80, np.zeros(3), np.zeros(3))
+    # alone the frame has nothing to lock on; the next two (counters 1001, 1002) confirm it
+    nxt = b"".join(FrameCodec().encode(c, 0x80, np.zeros(3), np.zeros(3)) for c in (1001, 1002))
     out, codec = decode_all(VECTOR + nxt)
-    assert len(out) == 2
+    assert len(out) == 3
     r = out[0]
     assert (r.counter, r.status) == (1000, 0x80)
     assert r.gx == pytest.approx(1 * GYRO_LSB) and r.gy == pytest.approx(-2 * GYRO_LSB)
@@ -65,7 +65,9 @@ def test_vector_decodes() -> None:
     assert (r.ax, r.ay) == (pytest.approx(-4 * ACCEL_LSB), pytest.approx(5 * ACCEL_LSB))
     assert r.az == pytest.approx(9.8)
     assert not r.valid  # 0x80: initialised but gyro not enabled
-    assert codec.stats.invalid_flags == 2
+    assert codec.stats.invalid_flags == 3
+    # two frames are no lock (three consistent frames make one)
+    assert decode_all(VECTOR + nxt[:19])[0] == []
 
 
 def test_format_a_vector() -> None:
@@ -103,7 +105,7 @@ def test_unknown_preset() -> None:
 
 
 @PROPS
-@given(n=st.integers(2, 60), start=st.integers(0, 2**32 - 1), seed=st.integers(0, 1000),
+@given(n=st.integers(3, 60), start=st.integers(0, 2**32 - 1), seed=st.integers(0, 1000),
        data=st.data())
 def test_split_anywhere_same_samples(n: int, start: int, seed: int, data: st.DataObject) -> None:
     stream, _ = frames(n, start, seed)
@@ -118,7 +120,7 @@ def test_split_anywhere_same_samples(n: int, start: int, seed: int, data: st.Dat
 
 
 @PROPS
-@given(n=st.integers(2, 50), start=st.integers(0, 2**32 - 1), seed=st.integers(0, 1000))
+@given(n=st.integers(3, 50), start=st.integers(0, 2**32 - 1), seed=st.integers(0, 1000))
 def test_encode_decode_identity(n: int, start: int, seed: int) -> None:
     stream, counts = frames(n, start, seed)
     out, codec = decode_all(stream)
@@ -134,7 +136,7 @@ def test_encode_decode_identity(n: int, start: int, seed: int) -> None:
 
 
 @PROPS
-@given(n=st.integers(2, 30), seed=st.integers(0, 1000),
+@given(n=st.integers(3, 30), seed=st.integers(0, 1000),
        junk=st.lists(st.binary(min_size=1, max_size=60), min_size=1, max_size=30))
 def test_frames_between_garbage_all_recovered(n: int, seed: int, junk: list[bytes]) -> None:
     stream, _ = frames(n, 5000, seed)
@@ -240,10 +242,11 @@ def test_layout_table_drives_the_decoder() -> None:
 
 
 @PROPS
-@given(n=st.integers(3, 80), seed=st.integers(0, 1000), data=st.data())
+@given(n=st.integers(4, 80), seed=st.integers(0, 1000), data=st.data())
 def test_damage_costs_only_the_frames_it_touches(n: int, seed: int, data: st.DataObject) -> None:
     stream, _ = frames(n, 77, seed)
-    hit = data.draw(st.sets(st.integers(2, n - 1), max_size=max(1, n // 4)))
+    # the first three frames make the lock; damage from the fourth on
+    hit = data.draw(st.sets(st.integers(3, n - 1), max_size=max(1, n // 4)))
     pieces = []
     for i in range(n):
         frame = bytearray(stream[i * 19:(i + 1) * 19])
@@ -311,3 +314,51 @@ def test_one_frame_paths_equal_the_array_path(preset: str) -> None:
     assert a == b == c and len(a) == len(frames)
     assert one.stats == blocks.stats == whole.stats
     assert one.stats.invalid_flags == sum(1 for k in range(1, 60) if k % 7 == 0)
+
+
+@pytest.mark.parametrize("p_sync", [0.5, 0.75])
+def test_noise_rich_in_sync_bytes_gives_no_frames(p_sync: float) -> None:
+    # 0x7E-rich noise has structured "counters" (0x7E7E7E..) that continue each other: one
+    # confirming frame made a lock on it (25 false frames in 2.5 MB); three consistent ones
+    # make none
+    rng = np.random.default_rng(11)
+    noise = rng.integers(0, 256, 1 << 20).astype(np.uint8)
+    noise[rng.random(noise.size) < p_sync] = 0x7E
+    codec = FrameCodec()
+    out = [r for i in range(0, noise.size, 4096) for r in codec.feed(noise[i:i + 4096].tobytes())]
+    assert out == []
+    stream, _ = frames(10)  # and it still locks onto real frames after
+    assert len(codec.feed(stream)) == 10
+
+
+def _straddle_case(k: int) -> tuple[bytes, dict[int, ImuReading]]:
+    """Frames 0-20 with frame 10 cut after ``k`` bytes, chosen so that the straddle of frame 10's
+    head and frame 11's start passes the XOR and continues the counter (what made it decode)."""
+    # counters whose bytes make the mixed counter of a cut inside it continue the one before
+    base = {2: 0x007DFFF0 - 10, 3: 0x00007DF0 - 10, 4: 0x00001070 - 10}.get(k, 1000)
+    enc = FrameCodec()
+    for seed in range(100_000):
+        rng = np.random.default_rng(seed)
+        counts = rng.integers(-32768, 32768, (21, 6))
+        data = enc.encode_block(np.arange(base, base + 21), np.full(21, 0xC0),
+                                counts[:, :3] * GYRO_LSB, counts[:, 3:] * ACCEL_LSB)
+        f10, f11 = data[190:209], data[209:228]
+        s = f10[:k] + f11[:19 - k]
+        c_s = int.from_bytes(s[1:5], "big")
+        if (np.bitwise_xor.reduce(np.frombuffer(s, np.uint8)) == 0
+                and 0 < c_s - (base + 9) <= 200):
+            original = {r.counter: r for r in FrameCodec().feed(data)}
+            return data[:190] + f10[:k] + data[209:], original
+    raise AssertionError(f"no straddle case for k={k}")
+
+
+@pytest.mark.parametrize("k", range(2, 18))
+def test_a_frame_cut_short_never_straddles_into_a_false_frame(k: int) -> None:
+    # a truncated frame and the start of the next passed as one frame one time in 256 (the
+    # XOR), with a continuing counter and wrong values; its tail holds the next frame's head
+    stream, original = _straddle_case(k)
+    for cuts in ([], list(range(0, len(stream), 19)), [190 + k, 209 + k - 1]):
+        out, _ = decode_all(stream, cuts)
+        assert all(r == original.get(r.counter) for r in out), cuts
+        # the frame after the cut one is recovered (the straddle is rejected, not its tail)
+        assert [r.counter - out[0].counter for r in out] == [*range(10), *range(11, 21)]
