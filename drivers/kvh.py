@@ -12,7 +12,9 @@ seen from above when the sensitive axis points down); ``drivers.mounting`` appli
   bit 26 parity, bits 25-0 two's-complement value; LSB 60 µ°/s (rate), 6 µ° (angles).
   Assumptions where the description is silent: even parity over all 32 bits, and the
   integrated angle is reported in [-180°, 180°) with the incremental-angle LSB. A stream has no
-  sync byte, so lock needs 8 consecutive words with good parity, one type and counters +1.
+  sync byte, so lock needs 8 consecutive words with good parity, one type and counters +1. A
+  word comes out once the next one continues the lock (1 ms later): a byte lost or added in
+  a word's low bytes keeps its top bits and, half the time, its parity.
 
 ``KvhReading.delta`` is the angle change since the previous reading (rad) in the angle modes —
 the increment itself in ``A``, the unwrapped difference in ``P`` — and NaN when the chain is
@@ -251,10 +253,15 @@ class DspBinaryCodec(_DspCodec):
         self._next_counter = 0
         self._type = 0
         self._was_locked = False
+        # The last good word, held until the next one shows it was whole (see _take_words);
+        # after a break, where it started relative to the buffer.
+        self._held: int | None = None
+        self._held_at = 0
 
     def reset(self) -> None:
         self._buf = bytearray()
         self._locked = False
+        self._held = None
         self._chain.reset()
 
     @staticmethod
@@ -269,13 +276,13 @@ class DspBinaryCodec(_DspCodec):
         self._buf += data
         out: list[KvhReading] = []
         while True:
-            if not self._locked and not self._find_lock():
+            if not self._locked and not self._find_lock(out):
                 break
             if not self._take_words(out):
                 break
         return out
 
-    def _find_lock(self) -> bool:
+    def _find_lock(self, out: list[KvhReading]) -> bool:
         buf = self._buf
         need = 4 * _LOCK_WORDS
         if len(buf) < need:
@@ -294,11 +301,25 @@ class DspBinaryCodec(_DspCodec):
             drop = npos
             self.stats.dropped_bytes += drop
             del buf[:drop]
+            self._held_at -= drop
             return False
         p = int(hits[0])
         if p:
             self.stats.dropped_bytes += p
             del buf[:p]
+        if self._held is not None:
+            # On the old word grid the new lock shows the held word whole (the next one was
+            # damaged in place, or words were lost). Off it, bytes went missing or came in,
+            # in the held word or after it: where, the new place cannot always tell (a byte
+            # lost in the held word or three in the next look alike, and so do garbage and a
+            # word lengthened), and a word lost beats a wrong one.
+            held, self._held = self._held, None
+            if (p - self._held_at) % 4 == 0:
+                self.stats.dropped_bytes -= 3  # (its last bytes were put back, and dropped)
+                self._emit(np.array([held], dtype=np.uint32), out)
+            else:
+                self.stats.checksum_failures += 1
+                self.stats.dropped_bytes += 1
         if self._was_locked:
             self.stats.resyncs += 1
         self._locked = self._was_locked = True
@@ -308,7 +329,14 @@ class DspBinaryCodec(_DspCodec):
         return True
 
     def _take_words(self, out: list[KvhReading]) -> bool:
-        """Decode whole words while the lock holds; False when more bytes are needed."""
+        """Decode whole words while the lock holds; False when more bytes are needed.
+
+        A word is emitted once the next one continues the lock: a byte lost or added inside a
+        word leaves its top bytes — valid bit, counter, type — whole, and it passes the 1-bit
+        parity one time in two with wrong low bytes; the words after it are then off the
+        grid. So the last good word is held, and when the lock breaks the search starts one
+        byte into it: the new lock's place tells whether it was whole (``_find_lock``).
+        """
         buf = self._buf
         nw = len(buf) // 4
         if nw == 0:
@@ -322,20 +350,29 @@ class DspBinaryCodec(_DspCodec):
         bad = np.flatnonzero(~good)
         f = int(bad[0]) if bad.size else nw
         if f:
-            self._emit(a[:f], out)
+            if self._held is not None:
+                self._emit(np.concatenate(([self._held], a[:f - 1])).astype(np.uint32), out)
+            elif f > 1:
+                self._emit(a[:f - 1], out)
+            self._held = int(a[f - 1])
             self._next_counter = (self._next_counter + f) % 4
             del buf[: 4 * f]
         if f == nw:
             return False
-        # the word at f breaks the lock: count why, then rescan from the byte after it
+        # the word at f breaks the lock: count why, then search again from one byte into the
+        # held word (or the next byte)
         st = self.stats
         if not par[f]:
             st.checksum_failures += 1
         elif cnt[f] != expected[f]:
             st.counter_gaps += 1
         self._locked = False
-        st.dropped_bytes += 1
-        del buf[:1]
+        if self._held is not None:
+            buf[:0] = self._held.to_bytes(4, "big")[1:]
+            self._held_at = -1
+        else:
+            st.dropped_bytes += 1
+            del buf[:1]
         return True
 
     def _emit(self, words: np.ndarray, out: list[KvhReading]) -> None:

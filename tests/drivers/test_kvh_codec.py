@@ -122,7 +122,9 @@ def test_readings_beyond_the_datasheet_range_are_counted_not_emitted(preset: str
     lead = 8  # binary words lock after 8 good ones: lead in with the first value
 
     def decode(codec: KvhCodec, mode: str, values_deg: list[float]) -> list[KvhReading]:
-        values_deg = [values_deg[0]] * lead + values_deg
+        # (and a binary word comes out once the next one shows it whole: one more at the end)
+        values_deg = [values_deg[0]] * lead + values_deg + [values_deg[-1]] * (
+            preset == "dsp-binary")
         data = b"".join(enc.encode(math.radians(v), True, mode, i)
                         for i, v in enumerate(values_deg))
         return codec.feed(data)[lead:]
@@ -230,6 +232,7 @@ def test_binary_split_and_identity(mode: KvhMode, values: list[tuple[float, bool
     data = b"".join(enc.encode(v, ok, mode, c0 + i) for i, (v, ok) in enumerate(values))
     whole = DspBinaryCodec().feed(data)
     assert same(feed_split(DspBinaryCodec(), data, cuts), whole)
+    values = values[:-1]  # the last word waits for the next to show it whole
     assert len(whole) == len(values)
     lsb = math.radians(60e-6 if mode is KvhMode.RATE else 6e-6)
     assert all(r.mode is mode for r in whole)
@@ -249,7 +252,7 @@ def test_binary_corrupt_word_costs_only_itself() -> None:
     data[4 * 20 + 1] ^= 0x10  # one bit: parity catches it
     c = DspBinaryCodec()
     out = c.feed(b"\x01\x02\x03" + bytes(data))
-    assert [round(math.degrees(r.value)) for r in out] == [i for i in range(40) if i != 20]
+    assert [round(math.degrees(r.value)) for r in out] == [i for i in range(39) if i != 20]
     assert c.stats.checksum_failures == 1
     assert c.stats.resyncs == 1
 
@@ -258,8 +261,8 @@ def test_binary_angle_unwraps_across_360() -> None:
     enc = DspBinaryCodec()
     data = b"".join(enc.encode(math.radians(170 + 0.3 * i), True, "P", i) for i in range(500))
     out = DspBinaryCodec().feed(data)
-    assert len(out) == 500
-    assert math.degrees(out[-1].value - out[0].value) == pytest.approx(149.7, abs=1e-4)
+    assert len(out) == 499  # the last waits for the next word
+    assert math.degrees(out[-1].value - out[0].value) == pytest.approx(149.4, abs=1e-4)
 
 
 def test_binary_random_bytes_rarely_lock() -> None:
@@ -271,3 +274,37 @@ def test_binary_random_bytes_rarely_lock() -> None:
 def test_unknown_preset() -> None:
     with pytest.raises(ValueError, match="known"):
         make_kvh_codec("dsp-9000")
+
+
+@pytest.mark.parametrize("at", [1, 2, 3])
+@pytest.mark.parametrize("slip", ["delete", "insert"])
+def test_binary_word_that_lost_or_gained_a_byte_is_not_emitted(slip: str, at: int) -> None:
+    # a byte lost or added in a word's low bytes leaves its valid bit, counter and type whole,
+    # and it passed the 1-bit parity one time in two with wrong low bytes
+    enc = DspBinaryCodec()
+    words = [enc.encode(math.radians(0.5 * i), True, "R", i) for i in range(40)]
+    for low in range(256):  # a byte value that keeps the parity: the hard case
+        w = bytearray(words[20])
+        if slip == "delete":
+            del w[at]
+            w += words[21][:1]
+        else:
+            w[at:at] = bytes([low])
+            w = w[:4]
+        if bin(int.from_bytes(w, "big")).count("1") % 2 == 0:
+            break
+    bad = bytearray(words[20])
+    if slip == "delete":
+        del bad[at]
+    else:
+        bad[at:at] = bytes([low])
+    data = b"".join(words[:20]) + bytes(bad) + b"".join(words[21:])
+    c = DspBinaryCodec()
+    out = feed_split(c, data, [4 * 20 + 2])
+    got = [round(math.degrees(r.value) * 2) for r in out]
+    assert 20 not in got  # the damaged word never comes out, nor any wrong one ...
+    assert set(got) <= set(range(40)) and got == sorted(got)
+    # ... and all the others do, but for the one before it when the place of the new lock
+    # cannot tell which of the two was cut (a word lost beats a wrong one)
+    assert set(range(39)) - set(got) <= {19, 20}
+    assert c.stats.checksum_failures >= 1
