@@ -94,8 +94,9 @@ def main() -> None:
            median_rate(n, lambda: feed_all(lambda: DspAsciiCodec("P"), chunks_p)), 100, None)
     # KVH dsp-binary, 1000 Hz
     benc = DspBinaryCodec()
+    # one word more: the codec gives a word out once the next one shows it whole
     data = b"".join(benc.encode(math.radians(v), True, "R", i)
-                    for i, v in enumerate(rng.normal(0, 10, n).tolist()))
+                    for i, v in enumerate(rng.normal(0, 10, n + 1).tolist()))
     chunks = chunked(data, 4096)
     report("dsp-binary feed(), 4096-B chunks",
            median_rate(n, lambda: feed_all(DspBinaryCodec, chunks)), 1000, None)
