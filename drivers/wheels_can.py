@@ -201,6 +201,9 @@ class WheelCodec:
         self._fast_flags = [(*fast(s), 0) for s in (self.left_valid, self.right_valid) if s]
         self._fast_flags += [(*fast(s), DIRECTION_INVALID)
                              for s in (self.left_dir, self.right_dir) if s]
+        specs = [s for s in (left, right, self.counter, self.left_valid, self.right_valid,
+                             self.left_dir, self.right_dir) if s is not None]
+        self._orders = (any(not s.big_endian for s in specs), any(s.big_endian for s in specs))
         self.tick_modulus = 1 << left.length
         self.counter_modulus = 1 << self.counter.length if self.counter else 0
         self.scale = left.scale
@@ -240,8 +243,9 @@ class WheelCodec:
         if arbitration_id != self.frame_id or is_extended != self.is_extended:
             return None
         st = self.stats
-        st.bytes += len(data)
-        if len(data) != self.dlc:
+        n = len(data)
+        st.bytes += n
+        if n != self.dlc:
             st.checksum_failures += 1
             self._prev = None
             return None
@@ -249,7 +253,9 @@ class WheelCodec:
             st.checksum_failures += 1
             self._prev = None
             return None
-        words = (int.from_bytes(data, "little"), int.from_bytes(data, "big"))
+        little, big = self._orders  # (only the byte orders the signals use)
+        words = (int.from_bytes(data, "little") if little else 0,
+                 int.from_bytes(data, "big") if big else 0)
         st.frames += 1
         lw, ls, lm = self._fast_left
         rw, rs, rm = self._fast_right
