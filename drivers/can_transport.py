@@ -141,7 +141,7 @@ class WheelReader(DeviceReader[list[Frame], WheelSample]):
                     continue
                 if msg.is_remote_frame:
                     continue
-                out.append((host_t, int(msg.arbitration_id), bool(msg.is_extended_id),
+                out.append((host_t, int(msg.arbitration_id), msg.is_extended_id,
                             bytes(msg.data)))
         except (can.CanOperationError, OSError) as exc:
             if not out:
@@ -151,7 +151,7 @@ class WheelReader(DeviceReader[list[Frame], WheelSample]):
 
     def _decode(self, frames: list[Frame], host_t: float) -> list[WheelSample]:
         readings = []
-        hosts = []
+        host_last = 0.0  # receipt of the last reading's frame
         feed = self.codec.feed_frame
         sink = self.raw_sink
         for frame_t, fid, extended, data in frames:
@@ -160,10 +160,9 @@ class WheelReader(DeviceReader[list[Frame], WheelSample]):
             r = feed(fid, extended, data)
             if r is not None:
                 readings.append(r)
-                hosts.append(frame_t)
+                host_last = frame_t
         if not readings:
             return []
-        host_last = hosts[-1]
         t = self._stamp([r.counter for r in readings], host_last)
         k = 2.0 * math.pi * self.clock.rate_hz / self.ticks_per_rev
         mod = self.codec.tick_modulus

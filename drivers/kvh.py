@@ -175,16 +175,13 @@ class DspAsciiCodec(_DspCodec):
         st.bytes += len(data)
         out: list[KvhReading] = []
         mode = self.mode
-        match = _LINE.fullmatch
         chain = self._chain
-        dropped = self._lines.DROPPED
-        limit = self.max_rate_deg_s if mode is KvhMode.RATE else self.max_step_deg
         angle, rate = mode is KvhMode.ANGLE, mode is KvhMode.RATE
-        nan, size = math.nan, _LINE_BYTES
+        limit = self.max_rate_deg_s if rate else self.max_step_deg
         for line in self._lines.split(data):
-            m = match(line) if len(line) == size else None
+            m = _LINE.fullmatch(line) if len(line) == _LINE_BYTES else None
             if m is None:
-                if line is dropped:  # over-long, counted by the splitter
+                if line is self._lines.DROPPED:  # over-long, counted by the splitter
                     chain.reset()
                 elif line.strip(b" \r\0"):
                     st.checksum_failures += 1
@@ -205,7 +202,7 @@ class DspAsciiCodec(_DspCodec):
                 self._out_of_range(len(line) + 1)
                 continue
             elif rate:
-                reading = KvhReading(mode, v * _DEG, nan, valid)
+                reading = KvhReading(mode, v * _DEG, math.nan, valid)
             else:
                 reading = KvhReading(mode, v * _DEG, v * _DEG, valid)
             if not valid:

@@ -19,15 +19,13 @@ from drivers.stats import CodecStats
 class LineSplitter:
     """``split(data)`` -> the contents of the lines completed (terminators removed)."""
 
-    __slots__ = ("DROPPED", "_buf", "_discard", "_split", "_terminators", "max_bytes", "stats")
+    __slots__ = ("DROPPED", "_buf", "_discard", "_sep", "_split", "max_bytes", "stats")
 
     def __init__(self, terminators: bytes, max_bytes: int, stats: CodecStats) -> None:
-        self._terminators = terminators
         self.DROPPED = terminators[:1]
-        if len(terminators) == 1:
-            self._split = lambda buf: buf.split(terminators)
-        else:
-            self._split = re.compile(b"[" + re.escape(terminators) + b"]").split
+        # one terminator: bytes.split; more: a regex split (a lambda per call would cost more)
+        self._sep = terminators if len(terminators) == 1 else None
+        self._split = re.compile(b"[" + re.escape(terminators) + b"]").split
         self.max_bytes = max_bytes
         self.stats = stats
         self._buf = b""
@@ -38,18 +36,24 @@ class LineSplitter:
         self._discard = False
 
     def split(self, data: bytes) -> list[bytes]:
-        st = self.stats
-        lines = self._split(self._buf + data if self._buf else data)
+        buf = self._buf + data if self._buf else data
+        lines = buf.split(self._sep) if self._sep is not None else self._split(buf)
         rest = lines.pop()
         if self._discard:
             if not lines:  # still inside the over-long line
-                st.dropped_bytes += len(rest)
+                self.stats.dropped_bytes += len(rest)
                 self._buf = b""
                 return []
-            st.dropped_bytes += len(lines[0]) + 1
+            self.stats.dropped_bytes += len(lines[0]) + 1
             del lines[0]
             self._discard = False
-        limit = self.max_bytes
+        if len(buf) > self.max_bytes:  # (else no line, nor the rest, can be over-long)
+            rest = self._drop_long(lines, rest)
+        self._buf = rest
+        return lines
+
+    def _drop_long(self, lines: list[bytes], rest: bytes) -> bytes:
+        st, limit = self.stats, self.max_bytes
         if lines and max(map(len, lines)) > limit:
             for i, line in enumerate(lines):
                 if len(line) > limit:
@@ -59,8 +63,7 @@ class LineSplitter:
         if len(rest) > limit:
             st.resyncs += 1
             st.dropped_bytes += len(rest)
-            rest = b""
             self._discard = True
             lines.append(self.DROPPED)
-        self._buf = rest
-        return lines
+            return b""
+        return rest

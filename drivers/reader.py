@@ -90,11 +90,13 @@ class DeviceReader(Generic[ChunkT, SampleT]):
 
     def read(self, timeout: float = 0.1) -> list[SampleT]:
         """Samples completed within about ``timeout`` s (see the module docstring)."""
-        deadline = time.monotonic() + timeout
-        if not self._open_now and not self._wait_open(deadline):
-            return []
+        if not self._open_now:
+            deadline = time.monotonic() + timeout
+            if not self._wait_open(deadline):
+                return []
+            timeout = deadline - time.monotonic()
         try:
-            chunk = self._recv_raw(max(0.0, deadline - time.monotonic()))
+            chunk = self._recv_raw(max(0.0, timeout))
         except LinkLost as exc:
             self._lost(exc)
             return []

@@ -50,16 +50,16 @@ class PortReader:
         self._timeout: float | None = None
 
     def read(self, timeout: float) -> bytes:
-        """Bytes received within about ``timeout`` s (b"" on time-out)."""
+        """Bytes received within about ``timeout`` s (>= 0; b"" on time-out)."""
         try:
             if self._poll is not None:
-                if not self._poll.poll(max(0.0, timeout) * 1e3):
+                if not self._poll.poll(timeout * 1e3):
                     return b""
                 data = os.read(self.fd, _READ_MAX)
                 if not data:  # readable but empty: the other end is gone
                     raise LinkLost(f"{self.port.port}: readable but returned no data")
                 return data
-            return self._read_pyserial(max(0.0, timeout))
+            return self._read_pyserial(timeout)
         except BlockingIOError:  # a spurious wake-up
             return b""
         except (OSError, serial.SerialException) as exc:

@@ -171,8 +171,9 @@ class KvhReader(SerialReader[YawGyroSample]):
 
     def read(self, timeout: float = 0.1) -> list[YawGyroSample]:
         out = super().read(timeout)
-        if (self.is_open
-                and time.monotonic() - max(self._last_line, self._last_command) > self.silence_s):
+        now = time.monotonic()
+        if (now - self._last_line > self.silence_s and now - self._last_command > self.silence_s
+                and self._open_now):
             log.info("%s silent for %.1f s: sending mode %s", self.port, self.silence_s,
                      self.mode.value)
             self._send_mode()
