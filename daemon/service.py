@@ -109,13 +109,17 @@ def make_readers(cfg: Config, raw_sink: Callable[[str, float, bytes], None] | No
     if d.yaw_gyro.enabled:
         mount = Mounting(roll_deg=180.0 if d.yaw_gyro.axis_sign < 0 else 0.0)
         readers["yaw_gyro"] = KvhReader(d.yaw_gyro.port, d.yaw_gyro.baudrate, d.yaw_gyro.preset,
-                                        d.yaw_gyro.mode, mount, raw_sink=sink("yaw_gyro"))
+                                        d.yaw_gyro.mode, mount, raw_sink=sink("yaw_gyro"),
+                                        range_deg_s=cfg.sensors.yaw_gyro_range_deg_s)
     if d.wheels.enabled:
         w = d.wheels
         signals = WheelSignals(message=w.message, left_ticks=w.left_signal,
                                right_ticks=w.right_signal)
         readers["wheels"] = WheelReader(w.interface, w.channel, w.bitrate, w.dbc or None,
-                                        signals, cfg.vehicle.ticks_per_rev, raw_sink=can_sink)
+                                        signals, cfg.vehicle.ticks_per_rev,
+                                        wheel_radius_m=cfg.vehicle.wheel_radius_m,
+                                        max_speed_mps=cfg.vehicle.max_speed_mps,
+                                        raw_sink=can_sink)
     return readers
 
 

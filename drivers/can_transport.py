@@ -1,10 +1,11 @@
 """CAN transport for the rear-wheel encoders: python-can bus -> ``WheelSample``.
 
-Any python-can ``interface``/``channel`` from configuration: ``socketcan``/``can0`` on the
-truck; on a bench ``slcan`` over a pseudo-terminal (the fake Lawicel adapter of
-``drivers.fake_wheels``; opened with ``sleep_after_open=0``), ``virtual`` in-process or
-``udp_multicast``. When the bus fails (adapter gone, bus-off) the reader shuts it down and
-reopens it with back-off (50 ms doubling to 0.25 s). Error frames and bus-off are counted.
+A thin ``drivers.reader.DeviceReader``: any python-can ``interface``/``channel`` from
+configuration — ``socketcan``/``can0`` on the truck; on a bench ``slcan`` over a
+pseudo-terminal (the fake Lawicel adapter of ``drivers.fake_wheels``; opened with
+``sleep_after_open=0``), ``virtual`` in-process or ``udp_multicast``. When the bus fails
+(adapter gone, bus-off) the base shuts it down and reopens it with back-off (50 ms doubling to
+0.25 s). Error frames and bus-off are counted.
 
 ``WheelReader.read(timeout)`` waits at most ``timeout`` s for the first frame, then drains what
 is already queued (at most ``max_batch`` frames, so buffering stays bounded) and returns
@@ -16,78 +17,80 @@ the counter steps over the learnt rate. A sample whose delta chain is broken has
 
 from __future__ import annotations
 
-import contextlib
 import functools
 import logging
 import math
-import os
-import select
 import time
-from collections.abc import Iterator
+from collections import deque
 from pathlib import Path
-from threading import Event
 from typing import Any
 
-from drivers.health import Health, HealthSnapshot
-from drivers.timing import CounterClock, Unwrapper
-from drivers.wheels_can import FRAME_WIRE_S, WheelCodec, WheelSignals
+from drivers.reader import DeviceReader, LinkLost, host_now
+from drivers.serial_port import PortReader
+from drivers.slcan import SlcanFramer
+from drivers.timing import CounterClock
+from drivers.wheels_can import (
+    FRAME_WIRE_S,
+    CanFrame,
+    WheelCodec,
+    WheelSignals,
+    max_step_ticks_at,
+)
 from fusion.measurements import WheelSample
 
 log = logging.getLogger(__name__)
 
 CAN_ERR_BUSOFF = 0x40  # SocketCAN error-class bit in an error frame's identifier
-_SLCAN_MAX_LINE = 256  # the longest SLCAN line (CAN FD, 64 bytes) is 139 characters
+
+#: A received frame: (host receipt time, arbitration id, extended id, payload).
+Frame = tuple[float, int, bool, bytes]
 
 
-class WheelReader:
+class WheelReader(DeviceReader[list[Frame], WheelSample]):
     """Rear-wheel encoder node on a CAN bus."""
 
     def __init__(self, interface: str = "socketcan", channel: str = "can0",
                  bitrate: int | None = 500000, dbc: str | Path | None = None,
                  signals: WheelSignals | None = None, ticks_per_rev: int = 2048, *,
+                 wheel_radius_m: float = 0.36, max_speed_mps: float = 45.0,
                  bus_kwargs: dict[str, Any] | None = None, max_batch: int = 256,
                  backoff_initial_s: float = 0.05, backoff_max_s: float = 0.25,
                  raw_sink: Any = None) -> None:
         self.interface = interface
         self.channel = channel
         self.bitrate = bitrate
-        self.codec = WheelCodec(dbc, signals)
+        self.codec = codec = WheelCodec(dbc, signals)
+        # a tick step beyond the truck's top speed is no measurement (DESIGN 4.4a)
+        codec.max_step_ticks = max_step_ticks_at(max_speed_mps, wheel_radius_m, ticks_per_rev,
+                                                 codec.cycle_time_s)
+        self._framer = SlcanFramer(codec.stats)  # slcan only: damaged lines count as the codec's
         self.ticks_per_rev = ticks_per_rev
         self.bus_kwargs = dict(bus_kwargs or {})
         if interface == "slcan":
             self.bus_kwargs.setdefault("sleep_after_open", 0)
         self.max_batch = max_batch
-        self.backoff_initial_s = backoff_initial_s
-        self.backoff_max_s = backoff_max_s
         self.raw_sink = raw_sink  # raw_sink(t, arbitration_id, data) for the recorder
-        self.health_counters = Health(device=f"wheels:{interface}:{channel}")
-        rate = 1.0 / self.codec.cycle_time_s
-        self.clock = CounterClock(rate, learn_rate=True, latency_s=FRAME_WIRE_S)
-        mod = self.codec.counter_modulus or 2**62
-        self._unwrap = Unwrapper(mod, max(1, mod // 2))
+        mod = codec.counter_modulus or 2**62
+        super().__init__(f"wheels:{interface}:{channel}", codec.stats,
+                         CounterClock(1.0 / codec.cycle_time_s, learn_rate=True,
+                                      latency_s=FRAME_WIRE_S),
+                         counter_modulus=mod, max_step=max(1, mod // 2),
+                         backoff_initial_s=backoff_initial_s, backoff_max_s=backoff_max_s)
         self._bus: Any = None
-        self._backoff = backoff_initial_s
-        self._next_try = 0.0
-        self._opened_before = False
-        self._last_host = 0.0
 
     # -- bus handling -------------------------------------------------------------------------
 
-    def _open(self) -> bool:
+    def _open(self) -> None:
         import can
 
-        now = time.monotonic()
-        if now < self._next_try:
-            return False
         kwargs = dict(self.bus_kwargs)
         if self.bitrate is not None and self.interface not in ("virtual", "udp_multicast"):
             kwargs["bitrate"] = self.bitrate
-        bus = None
+        if self.interface == "slcan":
+            bus = _chunked_slcan_bus()(channel=self.channel, framer=self._framer, **kwargs)
+        else:
+            bus = can.Bus(interface=self.interface, channel=self.channel, **kwargs)
         try:
-            if self.interface == "slcan":
-                bus = _chunked_slcan_bus()(channel=self.channel, **kwargs)
-            else:
-                bus = can.Bus(interface=self.interface, channel=self.channel, **kwargs)
             if self.interface == "socketcan":
                 # kernel-side: other traffic never wakes the reader; error frames pass by the
                 # separate error filter. Elsewhere python-can filters in software and would
@@ -95,65 +98,41 @@ class WheelReader:
                 bus.set_filters([{"can_id": self.codec.frame_id,
                                   "can_mask": 0x1FFFFFFF if self.codec.is_extended else 0x7FF,
                                   "extended": self.codec.is_extended}])
-        except Exception as exc:  # python-can raises many types (CanError, OSError, ...)
-            if bus is not None:  # opened, then the filter failed: do not leak the bus
-                with contextlib.suppress(Exception):
-                    bus.shutdown()
-            self._next_try = now + self._backoff
-            self._backoff = min(self._backoff * 2, self.backoff_max_s)
-            log.debug("open %s %s failed: %s", self.interface, self.channel, exc)
-            return False
+        except BaseException:  # opened, then the filter failed: do not leak the bus
+            bus.shutdown()
+            raise
         self._bus = bus
-        self._backoff = self.backoff_initial_s
+
+    def _opened(self) -> None:
         self.codec.reset()
+        self._framer.reset()
         self._unwrap.reset()
         self.clock.reset()
-        with self.health_counters.lock:
-            self.health_counters.connected = True
-            if self._opened_before:
-                self.health_counters.reconnects += 1
-        self._opened_before = True
-        return True
 
-    def _lost(self, exc: BaseException) -> None:
-        log.warning("CAN %s %s lost: %s", self.interface, self.channel, exc)
-        self.close()
-        self._next_try = time.monotonic() + self.backoff_initial_s
-
-    def close(self) -> None:
+    def _close(self) -> None:
         bus, self._bus = self._bus, None
-        with self.health_counters.lock:
-            self.health_counters.connected = False
         if bus is not None:
-            try:
-                bus.shutdown()
-            except Exception as exc:  # shutting down a broken bus may fail in any way
-                log.debug("shutdown: %s", exc)
+            bus.shutdown()
 
     # -- reading ------------------------------------------------------------------------------
 
-    def _frames(self, timeout: float) -> list[tuple[float, int, bytes]]:
-        deadline = time.monotonic() + timeout
-        while self._bus is None:
-            if self._open():
-                break
-            left = deadline - time.monotonic()
-            if left <= 0:
-                return []
-            time.sleep(min(left, 0.05))
+    def _recv_raw(self, timeout: float) -> list[Frame]:
         import can
 
         bus = self._bus
-        assert bus is not None
-        out: list[tuple[float, int, bytes]] = []
-        wait = max(0.0, deadline - time.monotonic())
+        if self.interface == "slcan":
+            frames = bus.read_frames(timeout)  # never raises for a damaged line
+            host_t = host_now()
+            return [(host_t, fid, ext, data) for fid, ext, data in frames]
+        out: list[Frame] = []
+        wait = timeout
         try:
             while len(out) < self.max_batch:
                 msg = bus.recv(wait)
                 if msg is None:
                     break
                 wait = 0.0
-                host_t = time.monotonic_ns() / 1e9
+                host_t = host_now()
                 if msg.is_error_frame:
                     with self.health_counters.lock:
                         self.health_counters.error_frames += 1
@@ -162,41 +141,29 @@ class WheelReader:
                     continue
                 if msg.is_remote_frame:
                     continue
-                out.append((host_t, int(msg.arbitration_id), bytes(msg.data)))
+                out.append((host_t, int(msg.arbitration_id), msg.is_extended_id,
+                            bytes(msg.data)))
         except (can.CanOperationError, OSError) as exc:
-            self._lost(exc)
-        except ValueError as exc:  # e.g. slcan parsing a damaged line
-            log.debug("bad frame: %s", exc)
-            self.codec.stats.checksum_failures += 1
+            if not out:
+                raise LinkLost(str(exc)) from exc
+            self._lost(exc)  # keep the frames already read
         return out
 
-    def read(self, timeout: float = 0.1) -> list[WheelSample]:
-        frames = self._frames(timeout)
-        if not frames:
-            return []
+    def _decode(self, frames: list[Frame], host_t: float) -> list[WheelSample]:
         readings = []
-        hosts = []
+        host_last = 0.0  # receipt of the last reading's frame
         feed = self.codec.feed_frame
         sink = self.raw_sink
-        for host_t, fid, data in frames:
+        for frame_t, fid, extended, data in frames:
             if sink is not None:
-                sink(host_t, fid, data)
-            r = feed(fid, data)
+                sink(frame_t, fid, data)
+            r = feed(fid, extended, data)
             if r is not None:
                 readings.append(r)
-                hosts.append(host_t)
+                host_last = frame_t
         if not readings:
             return []
-        index, jump = self._unwrap.unwrap([r.counter for r in readings])
-        host_last = hosts[-1]
-        if jump > 0:
-            t = self.clock.stamp(index[:jump], host_last)
-            self.clock.reset()
-            t += self.clock.stamp(index[jump:], host_last)
-        else:
-            if jump == 0:
-                self.clock.reset()
-            t = self.clock.stamp(index, host_last)
+        t = self._stamp([r.counter for r in readings], host_last)
         k = 2.0 * math.pi * self.clock.rate_hz / self.ticks_per_rev
         mod = self.codec.tick_modulus
         out = []
@@ -209,65 +176,52 @@ class WheelReader:
         self.health_counters.samples(host_last, len(out))
         return out
 
-    def samples(self, stop: Event, timeout: float = 0.1) -> Iterator[WheelSample]:
-        while not stop.is_set():
-            yield from self.read(timeout)
-
-    def health(self) -> HealthSnapshot:
-        return self.health_counters.snapshot(self.codec.stats, time.monotonic_ns() / 1e9)
-
 
 @functools.cache
 def _chunked_slcan_bus() -> type:
-    """python-can's ``slcan`` bus reading what the port holds per call.
+    """python-can's ``slcan`` bus, read our way: all pending bytes per call, lines by
+    ``drivers.slcan.SlcanFramer``.
 
-    python-can reads an SLCAN adapter one byte per ``read(1)`` — a select and a read system
-    call per byte, ~25 per frame, most of the wheel reader's CPU. This reads the pending bytes
-    in one call and hands python-can one line at a time from them; parsing stays python-can's.
-    Ports without a file descriptor (pyserial URLs) keep python-can's own reading. It overrides
-    python-can's private ``_read`` (and uses ``_buffer``, ``serialPortOrig``), hence the pinned
-    major version; ``test_chunked_slcan_reads_lines_cut_anywhere`` checks it.
-
-    One difference: a line that is not ASCII raises ``ValueError`` (the reader counts a damaged
-    frame and reads on), where python-can's own reading raises ``CanOperationError`` (which the
-    reader would take for a lost adapter and reopen).
+    python-can opens the adapter, sets the bit rate and opens the channel; its reading costs a
+    select and a read system call per byte (~25 per frame, most of the wheel reader's CPU),
+    and its line parser raises ``IndexError`` on a damaged short line (losing the frames read
+    before it). ``read_frames(timeout)`` reads what the port holds in one call
+    (``drivers.serial_port``; pyserial URLs too) and returns the frames completed, damaged lines
+    counted in the framer's statistics; ``bus.recv()`` is served from the same. It uses
+    python-can's ``serialPortOrig``, hence the pinned major version.
     """
-    from can import CanOperationError
+    from can import CanOperationError, Message
     from can.interfaces.slcan import slcanBus
 
     class ChunkedSlcanBus(slcanBus):
-        _poll_fd: int | None = None
-        _poll: select.poll
+        def __init__(self, channel: str, *, framer: SlcanFramer | None = None,
+                     **kwargs: Any) -> None:
+            self.framer = framer if framer is not None else SlcanFramer()
+            self._pending: deque[CanFrame] = deque()
+            super().__init__(channel, **kwargs)
+            self._port = PortReader(self.serialPortOrig)
 
-        def _read(self, timeout: float | None) -> str | None:
-            fd = getattr(self.serialPortOrig, "fd", None)
-            if fd is None:
-                return super()._read(timeout)
-            buf: bytearray = self._buffer
-            if self._poll_fd != fd:
-                self._poll = select.poll()
-                self._poll.register(fd, select.POLLIN)
-                self._poll_fd = fd
-            deadline = None if timeout is None else time.monotonic() + timeout
-            while True:
-                ends = [i for i in (buf.find(b"\r"), buf.find(b"\a")) if i >= 0]
-                if ends:
-                    end = min(ends) + 1
-                    line = bytes(buf[:end])
-                    del buf[:end]
-                    return line.decode()  # not ASCII: ValueError, a damaged frame
-                if len(buf) > _SLCAN_MAX_LINE:
-                    buf.clear()
-                    raise ValueError("SLCAN line without terminator")
-                left = None if deadline is None else max(0.0, deadline - time.monotonic()) * 1e3
-                if not self._poll.poll(left):
-                    return None
-                try:
-                    data = os.read(fd, 4096)
-                except BlockingIOError:
-                    continue
-                if not data:
-                    raise CanOperationError("SLCAN port readable but returned no data")
-                buf += data
+        def read_frames(self, timeout: float) -> list[CanFrame]:
+            """Frames completed within ``timeout`` s; ``LinkLost`` when the adapter is gone."""
+            frames = list(self._pending)
+            self._pending.clear()
+            return frames + self.framer.feed(self._port.read(0.0 if frames else timeout))
+
+        def flush(self) -> None:
+            self.framer.reset()
+            self._pending.clear()
+            super().flush()
+
+        def _recv_internal(self, timeout: float | None) -> tuple[Message | None, bool]:
+            if not self._pending:
+                try:  # None (block) in slices: python-can's recv() calls again
+                    self._pending.extend(self.read_frames(1.0 if timeout is None else timeout))
+                except LinkLost as exc:
+                    raise CanOperationError(str(exc)) from exc
+            if not self._pending:
+                return None, False
+            fid, extended, data = self._pending.popleft()
+            return Message(arbitration_id=fid, is_extended_id=extended, data=data,
+                           timestamp=time.time()), False
 
     return ChunkedSlcanBus

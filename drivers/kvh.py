@@ -5,22 +5,29 @@ seen from above when the sensitive axis points down); ``drivers.mounting`` appli
 
 - ``dsp-ascii`` (``DspAsciiCodec``): lines ``f"{value:15.6f}   {bit}\\r\\n"`` at about 100 Hz;
   parsed by whitespace, not by column. A line does not say which mode made it, so the codec is
-  told the mode the transport commanded (``R`` rate °/s, ``A`` incremental angle ° since the
+  told the mode the host commanded (``R`` rate °/s, ``A`` incremental angle ° since the
   last line, ``P`` integrated angle ° modulo 360). In ``P`` mode the codec unwraps across 360°.
 - ``dsp-binary`` (``DspBinaryCodec``): 4-byte words, most significant byte first, at 1000 Hz:
   bit 31 valid, bits 30-29 sync counter, bits 28-27 type (0 rate, 1 incremental, 2 integrated),
   bit 26 parity, bits 25-0 two's-complement value; LSB 60 µ°/s (rate), 6 µ° (angles).
   Assumptions where the description is silent: even parity over all 32 bits, and the
   integrated angle is reported in [-180°, 180°) with the incremental-angle LSB. A stream has no
-  sync byte, so lock needs 8 consecutive words with good parity, one type and counters +1.
+  sync byte, so lock needs 8 consecutive words with good parity, one type and counters +1. A
+  word comes out once the next one continues the lock (1 ms later): a byte lost or added in
+  a word's low bytes keeps its top bits and, half the time, its parity.
 
 ``KvhReading.delta`` is the angle change since the previous reading (rad) in the angle modes —
 the increment itself in ``A``, the unwrapped difference in ``P`` — and NaN when the chain is
 broken (first line, after a bad line or a ``Z``); the transport divides it by the line period.
+
+The codec owns the host's side of the protocol too: ``mode_command(mode)`` returns the bytes
+that command a mode (the letter three times) and reads what follows in that mode;
+``zero_command()`` likewise for ``Z``. The transport only writes what they return.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 from dataclasses import dataclass
@@ -28,7 +35,9 @@ from enum import StrEnum
 
 import numpy as np
 
-from drivers.dmars import CodecStats
+from drivers.lines import LineSplitter
+from drivers.presets import YAW_GYRO_PRESETS
+from drivers.stats import CodecStats
 
 _DEG = math.pi / 180.0
 
@@ -42,6 +51,11 @@ class KvhMode(StrEnum):
 
 
 ZERO_COMMAND = "Z"
+#: The DSP-3000 family's documented full scale, °/s (``fusion.dataset.SensorSpecs``
+#: ``yaw_gyro_range_deg_s``, which the daemon passes from the configuration).
+DEFAULT_RANGE_DEG_S = 375.0
+#: DESIGN 3.2: the host sends each command three times (the device ignores the repeats).
+COMMAND_REPEATS = 3
 
 
 @dataclass(slots=True)
@@ -73,6 +87,11 @@ class _AngleChain:
     def reset(self) -> None:
         self.prev_deg = None
 
+    def plausible(self, angle_deg: float, max_step_deg: float) -> bool:
+        """Whether ``angle_deg`` is within ``max_step_deg`` of the previous angle (or starts
+        a chain)."""
+        return self.prev_deg is None or abs(_wrap_deg(angle_deg - self.prev_deg)) <= max_step_deg
+
     def step(self, angle_deg: float) -> tuple[float, float]:
         """(unwrapped angle, delta) in rad; delta NaN at a chain start."""
         if self.prev_deg is None:
@@ -86,92 +105,110 @@ class _AngleChain:
         return self.unwrapped_deg * _DEG, delta
 
 
-_LINE = re.compile(rb"[ \t\0]*([+-]?\d{1,8}(?:\.\d{1,9})?)[ \t]+([01])[ \t\0\r]*")
-_MAX_LINE = 64  # a real line is 21 bytes; anything longer has garbage in it
-_MAX_ABS = 100000.0
+class _DspCodec:
+    """What both DSP-5000 formats share: the mode, the statistics, the angle chain, and the
+    host's commands (the codec owns the whole protocol; the reader writes what it returns)."""
+
+    preset: str
+    rate_hz: float
+    baudrate: int
+    line_bytes: int
+
+    def __init__(self, mode: KvhMode | str = KvhMode.RATE,
+                 range_deg_s: float = DEFAULT_RANGE_DEG_S) -> None:
+        self.mode = KvhMode(mode)
+        self.stats = CodecStats()
+        self._chain = _AngleChain()
+        # Physically possible: a rate within the datasheet range; an angle step per line
+        # within what that range allows over a line period (+10 %: the line rate is +-3 %).
+        self.max_rate_deg_s = range_deg_s
+        self.max_step_deg = range_deg_s / self.rate_hz * 1.1
+
+    def _out_of_range(self, nbytes: int) -> None:
+        """A reading beyond what the device can measure: counted, never emitted."""
+        self.stats.out_of_range += 1
+        self.stats.dropped_bytes += nbytes
+        self._chain.reset()
+
+    def mode_command(self, mode: KvhMode | str) -> bytes:
+        """The bytes that command ``mode``; what is decoded after this call is read in it."""
+        self.mode = KvhMode(mode)
+        self._chain.reset()
+        return self.mode.value.encode() * COMMAND_REPEATS
+
+    def zero_command(self) -> bytes:
+        """The bytes that zero the integrated angle; the angle chain restarts at this call."""
+        self._chain.reset()
+        return ZERO_COMMAND.encode() * COMMAND_REPEATS
 
 
-class DspAsciiCodec:
-    """``dsp-ascii`` lines. ``mode`` follows the last command the transport sent."""
+# The documented line f"{value:15.6f}   {bit}\r\n" and nothing else: 21 bytes, the value
+# right-aligned in 15 columns with exactly six decimals, three spaces, the bit. Without a
+# checksum the shape is the only integrity check: a line with a byte dropped, added or turned
+# into another character class (most damage) no longer has it. Lines are still cut at "\n",
+# not by position, so damage costs only the lines it touches.
+_LINE = re.compile(rb" *(-?(?:0|[1-9][0-9]*)\.[0-9]{6})   ([01])\r")
+_LINE_BYTES = 20  # without the newline the lines are cut at
+_MAX_LINE = 64  # longer without a newline: garbage, dropped as one resync
+
+
+class DspAsciiCodec(_DspCodec):
+    """``dsp-ascii`` lines; ``mode`` follows the last ``mode_command``."""
 
     preset = "dsp-ascii"
     rate_hz = 100.0
     baudrate = 38400
     line_bytes = 21
 
-    def __init__(self, mode: KvhMode | str = KvhMode.RATE) -> None:
-        self.mode = KvhMode(mode)
-        self.stats = CodecStats()
-        self._buf = b""
-        self._overflow = False
-        self._chain = _AngleChain()
-
-    def set_mode(self, mode: KvhMode | str) -> None:
-        """The transport commanded ``mode``; lines after this are read in it."""
-        self.mode = KvhMode(mode)
-        self._chain.reset()
-
-    def zeroed(self) -> None:
-        """The transport sent ``Z``: the integrated angle restarts at zero."""
-        self._chain.reset()
+    def __init__(self, mode: KvhMode | str = KvhMode.RATE,
+                 range_deg_s: float = DEFAULT_RANGE_DEG_S) -> None:
+        super().__init__(mode, range_deg_s)
+        self._lines = LineSplitter(b"\n", _MAX_LINE, self.stats)
 
     def reset(self) -> None:
-        self._buf = b""
-        self._overflow = False
+        self._lines.reset()
         self._chain.reset()
 
     def feed(self, data: bytes) -> list[KvhReading]:
         """Readings completed by ``data`` (any bytes; never raises)."""
         st = self.stats
         st.bytes += len(data)
-        buf = self._buf + data
-        lines = buf.split(b"\n")
-        rest = lines.pop()
-        if len(rest) > _MAX_LINE:
-            # no newline for too long: garbage; forget it and the line it ends up in
-            st.dropped_bytes += len(rest)
-            rest = b""
-            if not self._overflow:
-                st.resyncs += 1
-            self._overflow = True
-        self._buf = rest
         out: list[KvhReading] = []
         mode = self.mode
-        match = _LINE.fullmatch
-        for line in lines:
-            if self._overflow:
-                self._overflow = False
-                st.dropped_bytes += len(line) + 1
-                self._chain.reset()
-                continue
-            if len(line) > _MAX_LINE:
-                st.resyncs += 1
-                st.dropped_bytes += len(line) + 1
-                self._chain.reset()
-                continue
-            m = match(line)
+        chain = self._chain
+        angle, rate = mode is KvhMode.ANGLE, mode is KvhMode.RATE
+        limit = self.max_rate_deg_s if rate else self.max_step_deg
+        for line in self._lines.split(data):
+            m = _LINE.fullmatch(line) if len(line) == _LINE_BYTES else None
             if m is None:
-                if line.strip(b" \t\0\r"):
+                if line is self._lines.DROPPED:  # over-long, counted by the splitter
+                    chain.reset()
+                elif line.strip(b" \r\0"):
                     st.checksum_failures += 1
                     st.dropped_bytes += len(line) + 1
-                    self._chain.reset()
+                    chain.reset()
+                else:  # a blank line (a stray terminator) is no line
+                    st.dropped_bytes += len(line) + 1
                 continue
             v = float(m[1])
-            if not -_MAX_ABS < v < _MAX_ABS:
-                st.checksum_failures += 1
-                self._chain.reset()
-                continue
             valid = m[2] == b"1"
+            if angle:
+                if not (-360.0 <= v <= 360.0 and chain.plausible(v, limit)):
+                    self._out_of_range(len(line) + 1)
+                    continue
+                value, delta = chain.step(v)
+                reading = KvhReading(mode, value, delta, valid)
+            elif not -limit <= v <= limit:
+                self._out_of_range(len(line) + 1)
+                continue
+            elif rate:
+                reading = KvhReading(mode, v * _DEG, math.nan, valid)
+            else:
+                reading = KvhReading(mode, v * _DEG, v * _DEG, valid)
             if not valid:
                 st.invalid_flags += 1
             st.frames += 1
-            if mode is KvhMode.RATE:
-                out.append(KvhReading(mode, v * _DEG, math.nan, valid))
-            elif mode is KvhMode.INCREMENT:
-                out.append(KvhReading(mode, v * _DEG, v * _DEG, valid))
-            else:
-                value, delta = self._chain.step(v)
-                out.append(KvhReading(mode, value, delta, valid))
+            out.append(reading)
         return out
 
     def encode(self, value: float, valid: bool = True, mode: KvhMode | str | None = None,
@@ -197,33 +234,31 @@ def _even_parity_ok(words: np.ndarray) -> np.ndarray:
     return (np.bitwise_count(words) & 1) == 0
 
 
-class DspBinaryCodec:
-    """``dsp-binary`` 4-byte words. ``mode`` is ignored: each word says its own type."""
+class DspBinaryCodec(_DspCodec):
+    """``dsp-binary`` 4-byte words. Decoding ignores ``mode``: each word says its own type."""
 
     preset = "dsp-binary"
     rate_hz = 1000.0
     baudrate = 115200
     line_bytes = 4
 
-    def __init__(self, mode: KvhMode | str = KvhMode.RATE) -> None:
-        self.mode = KvhMode(mode)
-        self.stats = CodecStats()
+    def __init__(self, mode: KvhMode | str = KvhMode.RATE,
+                 range_deg_s: float = DEFAULT_RANGE_DEG_S) -> None:
+        super().__init__(mode, range_deg_s)
         self._buf = bytearray()
         self._locked = False
         self._next_counter = 0
         self._type = 0
         self._was_locked = False
-        self._chain = _AngleChain()
-
-    def set_mode(self, mode: KvhMode | str) -> None:
-        self.mode = KvhMode(mode)
-
-    def zeroed(self) -> None:
-        self._chain.reset()
+        # The last good word, held until the next one shows it was whole (see _take_words);
+        # after a break, where it started relative to the buffer.
+        self._held: int | None = None
+        self._held_at = 0
 
     def reset(self) -> None:
         self._buf = bytearray()
         self._locked = False
+        self._held = None
         self._chain.reset()
 
     @staticmethod
@@ -238,13 +273,13 @@ class DspBinaryCodec:
         self._buf += data
         out: list[KvhReading] = []
         while True:
-            if not self._locked and not self._find_lock():
+            if not self._locked and not self._find_lock(out):
                 break
             if not self._take_words(out):
                 break
         return out
 
-    def _find_lock(self) -> bool:
+    def _find_lock(self, out: list[KvhReading]) -> bool:
         buf = self._buf
         need = 4 * _LOCK_WORDS
         if len(buf) < need:
@@ -263,11 +298,25 @@ class DspBinaryCodec:
             drop = npos
             self.stats.dropped_bytes += drop
             del buf[:drop]
+            self._held_at -= drop
             return False
         p = int(hits[0])
         if p:
             self.stats.dropped_bytes += p
             del buf[:p]
+        if self._held is not None:
+            # On the old word grid the new lock shows the held word whole (the next one was
+            # damaged in place, or words were lost). Off it, bytes went missing or came in,
+            # in the held word or after it: where, the new place cannot always tell (a byte
+            # lost in the held word or three in the next look alike, and so do garbage and a
+            # word lengthened), and a word lost beats a wrong one.
+            held, self._held = self._held, None
+            if (p - self._held_at) % 4 == 0:
+                self.stats.dropped_bytes -= 3  # (its last bytes were put back, and dropped)
+                self._emit(np.array([held], dtype=np.uint32), out)
+            else:
+                self.stats.checksum_failures += 1
+                self.stats.dropped_bytes += 1
         if self._was_locked:
             self.stats.resyncs += 1
         self._locked = self._was_locked = True
@@ -277,7 +326,14 @@ class DspBinaryCodec:
         return True
 
     def _take_words(self, out: list[KvhReading]) -> bool:
-        """Decode whole words while the lock holds; False when more bytes are needed."""
+        """Decode whole words while the lock holds; False when more bytes are needed.
+
+        A word is emitted once the next one continues the lock: a byte lost or added inside a
+        word leaves its top bytes — valid bit, counter, type — whole, and it passes the 1-bit
+        parity one time in two with wrong low bytes; the words after it are then off the
+        grid. So the last good word is held, and when the lock breaks the search starts one
+        byte into it: the new lock's place tells whether it was whole (``_find_lock``).
+        """
         buf = self._buf
         nw = len(buf) // 4
         if nw == 0:
@@ -291,41 +347,63 @@ class DspBinaryCodec:
         bad = np.flatnonzero(~good)
         f = int(bad[0]) if bad.size else nw
         if f:
-            self._emit(a[:f], out)
+            if self._held is not None:
+                self._emit(np.concatenate(([self._held], a[:f - 1])).astype(np.uint32), out)
+            elif f > 1:
+                self._emit(a[:f - 1], out)
+            self._held = int(a[f - 1])
             self._next_counter = (self._next_counter + f) % 4
             del buf[: 4 * f]
         if f == nw:
             return False
-        # the word at f breaks the lock: count why, then rescan from the byte after it
+        # the word at f breaks the lock: count why, then search again from one byte into the
+        # held word (or the next byte)
         st = self.stats
         if not par[f]:
             st.checksum_failures += 1
         elif cnt[f] != expected[f]:
             st.counter_gaps += 1
         self._locked = False
-        st.dropped_bytes += 1
-        del buf[:1]
+        if self._held is not None:
+            buf[:0] = self._held.to_bytes(4, "big")[1:]
+            self._held_at = -1
+        else:
+            st.dropped_bytes += 1
+            del buf[:1]
         return True
 
     def _emit(self, words: np.ndarray, out: list[KvhReading]) -> None:
         st = self.stats
         raw = (words & 0x3FFFFFF).astype(np.int64)
         raw -= (raw & 0x2000000) << 1
-        valid = (words >> 31).astype(bool)
-        st.frames += int(words.shape[0])
-        st.invalid_flags += int(words.shape[0] - np.count_nonzero(valid))
         t = self._type
         mode = _MODE_OF[t]
-        deg = (raw * _LSB_DEG[t]).tolist()
-        cnts = ((words >> 29) & 3).tolist()
-        for v, ok, c in zip(deg, valid.tolist(), cnts, strict=True):
-            if t == 0:
-                out.append(KvhReading(mode, v * _DEG, math.nan, ok, c))
-            elif t == 1:
-                out.append(KvhReading(mode, v * _DEG, v * _DEG, ok, c))
-            else:
-                value, delta = self._chain.step(v)
+        deg = raw * _LSB_DEG[t]
+        valid = (words >> 31).astype(bool)
+        cnts = (words >> 29) & 3
+        if t == 2:  # integrated: each angle checked against the one before, in order
+            chain, limit = self._chain, self.max_step_deg
+            for v, ok, c in zip(deg.tolist(), valid.tolist(), cnts.tolist(), strict=True):
+                if not chain.plausible(v, limit):
+                    self._out_of_range(4)
+                    continue
+                value, delta = chain.step(v)
+                st.frames += 1
+                st.invalid_flags += not ok
                 out.append(KvhReading(mode, value, delta, ok, c))
+            return
+        keep = np.abs(deg) <= (self.max_rate_deg_s if t == 0 else self.max_step_deg)
+        rejected = int(keep.shape[0] - np.count_nonzero(keep))
+        if rejected:
+            st.out_of_range += rejected
+            st.dropped_bytes += 4 * rejected
+            deg, valid, cnts = deg[keep], valid[keep], cnts[keep]
+        st.frames += int(deg.shape[0])
+        st.invalid_flags += int(deg.shape[0] - np.count_nonzero(valid))
+        rad = (deg * _DEG).tolist()
+        second = itertools.repeat(math.nan) if t == 0 else rad  # rate: no delta
+        out.extend(map(KvhReading, itertools.repeat(mode), rad, second, valid.tolist(),
+                       cnts.tolist()))
 
     def encode(self, value: float, valid: bool = True, mode: KvhMode | str | None = None,
                counter: int = 0) -> bytes:
@@ -345,13 +423,18 @@ class DspBinaryCodec:
 
 KvhCodec = DspAsciiCodec | DspBinaryCodec
 
-KVH_PRESETS = ("dsp-ascii", "dsp-binary")
+#: The codec of each name in ``drivers.presets.YAW_GYRO_PRESETS``.
+CODECS: dict[str, type[DspAsciiCodec] | type[DspBinaryCodec]] = {
+    DspAsciiCodec.preset: DspAsciiCodec, DspBinaryCodec.preset: DspBinaryCodec}
 
 
-def make_kvh_codec(preset: str = "dsp-ascii", mode: KvhMode | str = KvhMode.RATE) -> KvhCodec:
-    """The codec for ``preset`` (``dsp-ascii`` or ``dsp-binary``)."""
-    if preset == "dsp-ascii":
-        return DspAsciiCodec(mode)
-    if preset == "dsp-binary":
-        return DspBinaryCodec(mode)
-    raise ValueError(f"unknown KVH preset {preset!r}; known: {list(KVH_PRESETS)}")
+def make_kvh_codec(preset: str = "dsp-ascii", mode: KvhMode | str = KvhMode.RATE, *,
+                   range_deg_s: float = DEFAULT_RANGE_DEG_S) -> KvhCodec:
+    """The codec for ``preset`` (one of ``drivers.presets.YAW_GYRO_PRESETS``); readings beyond
+    ``range_deg_s`` (the datasheet range) are rejected and counted in ``out_of_range``."""
+    try:
+        cls = CODECS[preset]
+    except KeyError:
+        raise ValueError(f"unknown KVH preset {preset!r}; known: {list(YAW_GYRO_PRESETS)}"
+                         ) from None
+    return cls(mode, range_deg_s)

@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from drivers.presets import IMU_PRESETS
+
 GRAVITY_MPS2 = 9.80665
 _DEG = np.pi / 180.0
 
@@ -49,7 +51,8 @@ class FrameLayout:
     or ``'crc32-mpeg2'`` (big-endian uint32 at ``checksum_offset`` over the bytes before it).
     ``counter_modulus``: the counter field wraps there. With ``confirm_by_counter`` a frame is
     only accepted when its counter continues the previous frame's (by 1 to ``max_gap`` steps)
-    or, without lock, when another valid frame within ``lock_window`` bytes continues it.
+    or, without lock, when it starts a chain of ``lock_frames`` valid frames, each within
+    ``lock_window`` bytes of the one before and continuing its counter by 1 to ``lock_gap``.
     ``valid_mask``/``valid_value``: ``status & mask == value`` means the device says the sample
     is good. ``baudrate`` is the serial default.
     """
@@ -68,6 +71,8 @@ class FrameLayout:
     baudrate: int
     max_gap: int = 200
     lock_window: int = 0
+    lock_frames: int = 3
+    lock_gap: int = 200
 
     def field(self, name: str) -> Field:
         for f in self.fields:
@@ -208,6 +213,7 @@ KVH_FORMAT_A = FrameLayout(
     max_gap=63,
 )
 
+#: The layout of each name in ``drivers.presets.IMU_PRESETS``.
 PRESETS: dict[str, FrameLayout] = {layout.name: layout for layout in (DMARS_19, KVH_FORMAT_A)}
 
 
@@ -216,4 +222,4 @@ def get_layout(name: str) -> FrameLayout:
     try:
         return PRESETS[name]
     except KeyError:
-        raise ValueError(f"unknown IMU frame preset {name!r}; known: {sorted(PRESETS)}") from None
+        raise ValueError(f"unknown IMU frame preset {name!r}; known: {list(IMU_PRESETS)}") from None
