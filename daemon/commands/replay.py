@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from daemon.cli_types import add_mode, number
-from daemon.exit_codes import EX_CANTCREAT, EX_DATAERR
+from daemon.exit_codes import EX_CANTCREAT, EX_DATAERR, EX_USAGE
 
 NAME = "replay"
 HELP = "replay a dataset directory through the fusion pipeline and write OUT/poses.csv"
@@ -32,12 +32,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress display")
 
 
+# A recording replays with the configuration it recorded: these options, changed from their
+# defaults, are refused for one rather than dropped.
+_FILTER_OPTIONS = (("mode", "--mode", "extended"), ("no_mcra", "--no-mcra", False),
+                   ("free", "--free", False), ("pose_rate_hz", "--pose-rate-hz", 50.0))
+
+
 def run(args: argparse.Namespace) -> int:
     if args.dataset.suffix == ".mcap" or (args.dataset.is_dir()
                                           and any(args.dataset.glob("*.mcap"))):
         # A daemon recording (MCAP): daemon/mcap_replay.py replays and checks it.
         from daemon.mcap_replay import run_replay_command
 
+        given = [flag for name, flag, default in _FILTER_OPTIONS
+                 if getattr(args, name) != default]
+        if given:
+            print(f"aided-ins replay: {', '.join(given)}: only for a dataset directory; a "
+                  f"recording replays with the configuration it was recorded with "
+                  f"({args.dataset})", file=sys.stderr)
+            return EX_USAGE
         return run_replay_command([args.dataset], args.out, args.quiet)
     from daemon.dataset_files import DatasetError, read_dataset, write_csv
     from daemon.progress import Progress

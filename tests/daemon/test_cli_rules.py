@@ -67,6 +67,18 @@ def test_usage_error_exit_status_of_the_process() -> None:
     assert proc.stderr.startswith("usage: aided-ins replay")
 
 
+def test_replay_of_a_recording_refuses_the_filter_options(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # A recording replays with the configuration it recorded; dropping the options silently
+    # would let a user believe the poses were made another way.
+    for flags in (["--mode", "paper"], ["--no-mcra"], ["--free"], ["--pose-rate-hz", "10"]):
+        code = main(["replay", str(tmp_path / "run.mcap"), "--out", str(tmp_path / "o"), *flags])
+        err = capsys.readouterr().err
+        assert code == 64, flags
+        assert flags[0] in err and "recording" in err, err
+    assert not (tmp_path / "o").exists()
+
+
 def test_version() -> None:
     from importlib.metadata import version
 
