@@ -562,20 +562,38 @@ class Initialiser:
         # Tilt: the accelerometer bias, the fitted acceleration, the window's vibration.
         f_std = max(m.imu.solve(lat, yaw).accel_std_mps2, 1e-3) / math.sqrt(m.imu.samples)
         tilt_std = math.sqrt(fp.accel_bias ** 2 + accel_std ** 2 + f_std ** 2) / g
-        v_std = math.hypot(fp.wheel_speed_std / math.sqrt(len(m.vs)), fp.wheel_scale_std * v)
+        # With a scale state, its share of the velocity and the window's displacement is added
+        # below as one correlated term; without one, it is independent noise.
+        own_scale_std = 0.0 if fp.extended else fp.wheel_scale_std
+        v_std = math.hypot(fp.wheel_speed_std / math.sqrt(len(m.vs)), own_scale_std * v)
         heading_var += (fp.gyro_bias * (t - dr.t0)) ** 2
         ekf = ErrorStateEkf(fp, tilt_std, fp.gyro_bias, v_std, math.sqrt(heading_var),
                             math.sqrt(max(pos_var)))
         dr.heading_rad = yaw  # the variance's along/across split at the end heading
-        win_var = dr.variance(fp.wheel_scale_std, math.sqrt(heading_var), tilt_std)
+        win_var = dr.variance(own_scale_std, math.sqrt(heading_var), tilt_std)
         for i in range(3):
             ekf.decouple(P0 + i, pos_var[i] + win_var[i])
         # The velocity along x is the wheels'; across, the vehicle constraint's.
         cm = np.array(c).reshape(3, 3)
         rb = np.diag([v_std ** 2, fp.nhc_lateral_std ** 2, fp.nhc_vertical_std ** 2])
         ekf.P[V0:V0 + 3, V0:V0 + 3] = cm @ rb @ cm.T
-        if prior is not None and way_info == "restored-moving" and fp.extended:
-            self._prior_bias_covariance(ekf)
+        if fp.extended:
+            if prior is not None and way_info == "restored-moving":
+                self._prior_bias_covariance(ekf)
+            # The start velocity and the window's displacement come from the same wheels as
+            # the scale estimate: their errors are the scale's error times the speed and the
+            # distance (x = estimate - truth). Independent, the first wheel update would take
+            # the agreement of the two for knowledge of the scale (it drew the scale's sigma
+            # down by a third within a second while a +0.9 % tyre left 3 sigma).
+            j = np.zeros(ekf.n)
+            j[P0], j[P0 + 1] = north / k, east / k
+            j[P0 + 2] = -dr.distance_m * math.sin(pitch)
+            j[V0], j[V0 + 1], j[V0 + 2] = c[0] * speed, c[3] * speed, c[6] * speed
+            j[SC] = 1.0
+            var_sc = float(ekf.P[SC, SC])
+            ekf.P[SC, :] = 0.0
+            ekf.P[:, SC] = 0.0
+            ekf.P += var_sc * np.outer(j, j)
         source = ("restored" if way_info == "restored-moving"
                   and self.heading_source != "set_pose" else self.heading_source)
         info = StartInfo(way_info, source, span_s=t - m.t0, speed_mps=v, age_s=age)

@@ -43,6 +43,17 @@ def test_errors_stay_inside_three_sigma(table: str, row: str, mode: str) -> None
                                            f"3 sigma {100 * inside[worst]:.2f} % of the time")
 
 
+def test_a_start_in_motion_does_not_learn_the_scale_from_its_own_wheels() -> None:
+    # Seed 5 draws a tyre 0.9 % larger than nominal (1.8 sigma of the datasheet's 0.5 %). The
+    # start velocity and the start window's distance come from those wheels; taken as
+    # independent of the scale, the first updates drew its sigma down by a third and the
+    # east error left 3 sigma (98.6 % inside).
+    poses, truth, _ = _run("scenarios", "moving-start", "extended", 5)
+    inside = consistency(poses, truth)
+    worst = min(inside, key=lambda k: inside[k])
+    assert inside[worst] >= NEEDED["extended"], f"{worst} {100 * inside[worst]:.2f} %"
+
+
 def _figures(row: str, table: str = "faults", seed: int | None = None) -> dict[str, float]:
     s = _seed(row) if seed is None else seed
     poses, truth, counters = _run(table, row, "extended", s)
