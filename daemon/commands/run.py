@@ -89,9 +89,13 @@ def run(args: argparse.Namespace) -> int:
         print(f"aided-ins: configuration error: {exc}", file=sys.stderr)
         return EX_CONFIG
 
+    signals: list[int] = []
+
     def on_signal(signum: int, _frame: FrameType | None) -> None:
-        logging.getLogger(__name__).info("signal %s: stopping", signal.Signals(signum).name)
-        service.stop()
+        # Nothing here may take a lock: the handler runs in the main thread between two
+        # bytecodes, possibly while that thread holds the stop event's lock or a log handler's
+        # (two Ctrl-C in a row deadlocked in Event.set). The loop below acts on it.
+        signals.append(signum)
 
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
@@ -106,8 +110,12 @@ def run(args: argparse.Namespace) -> int:
         service.close()
         return EX_CONFIG
     try:
-        while not service.wait(0.5):
+        while not signals and not service.wait(0.1):
             pass
+        if signals:
+            logging.getLogger(__name__).info("signal %s: stopping",
+                                             signal.Signals(signals[0]).name)
+            service.stop()
     finally:
         service.close()
     return 0
