@@ -10,7 +10,9 @@ zenoh configuration entries (JSON values by zenoh path); nothing here opens a se
 
 from __future__ import annotations
 
+import ipaddress
 import re
+import socket
 import ssl
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -40,7 +42,25 @@ def _endpoints(z: ZenohSection) -> tuple[list[Endpoint], list[Endpoint]]:
                 out[name].append(parse_endpoint(value, listen=name == "listen"))
             except ValueError as exc:
                 raise SchemaError(f"zenoh.{name}[{i}]", f"{value!r}: {exc}") from None
+    _distinct_listeners(out["listen"])
     return out["listen"], out["connect"]
+
+
+def _distinct_listeners(listen: list[Endpoint]) -> None:
+    """Two listeners on one port of one address (or one of them on every address) cannot
+    both bind: ``run`` would exit 69 and the unit restart it for ever."""
+    for i, a in enumerate(listen):
+        for j, b in enumerate(listen[:i]):
+            same_transport = (a.protocol in ("udp", "quic")) == (b.protocol in ("udp", "quic"))
+            if not a.host or not b.host or a.port == 0 or a.port != b.port or not same_transport:
+                continue
+            ia, ib = a.ip, b.ip
+            overlap = (a.host == b.host or (ia is not None and ia.is_unspecified)
+                       or (ib is not None and ib.is_unspecified))
+            if overlap:
+                raise SchemaError(f"zenoh.listen[{i}]",
+                                  f"{a.protocol}/{a.address} takes the port of zenoh.listen"
+                                  f"[{j}] ({b.protocol}/{b.address}): only one can bind it")
 
 
 _ROS_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
@@ -164,6 +184,34 @@ def multicast_interface(z: ZenohSection, listen: list[Endpoint]) -> str:
             return e.interface
     raise SchemaError("zenoh.multicast_interface", "multicast scouting needs an interface: "
                       "name one here, or listen on a specific address (not 0.0.0.0 or [::])")
+
+
+def scouting_unavailable(z: ZenohSection) -> str | None:
+    """Why multicast scouting cannot use its interface on this host, or None. Valid in the
+    configuration but absent here (zenoh would scout on nothing, silently): exit 69, as for
+    an endpoint's address that is not on this host."""
+    if not z.multicast_scouting:
+        return None
+    listen = [parse_endpoint(e, listen=True) for e in z.listen] if z.mode == "peer" else []
+    name = multicast_interface(z, listen) if z.mode == "peer" else z.multicast_interface
+    if not name:
+        return None
+    key = "zenoh.multicast_interface" if z.multicast_interface else "zenoh.listen"
+    try:
+        ip = ipaddress.ip_address(name)
+    except ValueError:
+        names = sorted(n for _, n in socket.if_nameindex())
+        if name in names:
+            return None
+        return (f"{key}: multicast scouting on {name!r}: no such network interface here "
+                f"(this host has {', '.join(names)})")
+    family = socket.AF_INET6 if ip.version == 6 else socket.AF_INET
+    with socket.socket(family, socket.SOCK_DGRAM) as probe:
+        try:
+            probe.bind((str(ip), 0))
+        except OSError as exc:
+            return f"{key}: multicast scouting on {name}: not an address of this host ({exc})"
+    return None
 
 
 def check_zenoh(z: ZenohSection) -> None:

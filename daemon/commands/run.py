@@ -83,6 +83,12 @@ def run(args: argparse.Namespace) -> int:
     options = ServiceOptions(switch_interval_s=args.switch_interval_s,
                              stall_on_sigusr1_s=args.test_stall_on_sigusr1,
                              time_scale=TimeScale(args.bench_time_scale))
+    from daemon.zenoh_config import scouting_unavailable
+
+    unavailable = scouting_unavailable(cfg.zenoh)
+    if unavailable:
+        print(f"aided-ins: zenoh: {unavailable}", file=sys.stderr)
+        return EX_UNAVAILABLE
     try:
         service = Service(cfg, text, options)
     except (ValueError, OSError) as exc:  # e.g. a DBC the codec refuses, a mounting too tilted

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+from pathlib import Path
+
 import zenoh
 
 from daemon.config import ZenohAccess, config_from_dict
-from daemon.zenoh_config import access_control, session_settings
+from daemon.zenoh_config import access_control, scouting_unavailable, session_settings
 from daemon.zenoh_io import make_config
 
 
@@ -19,6 +23,29 @@ def test_multicast_scouting_is_bound_to_the_listen_address() -> None:
     z = _z(listen=["tcp/0.0.0.0:7447"], multicast_scouting=True, multicast_interface="eth1")
     assert session_settings(z)["scouting/multicast/interface"] == "eth1"
     assert "scouting/multicast/interface" not in session_settings(_z())  # scouting off
+
+
+def test_scouting_on_an_interface_this_host_lacks_is_unavailable(tmp_path: Path) -> None:
+    # Valid configuration, so check-config passes it; zenoh would scout on nothing without a
+    # word, so run refuses it with 69 (unavailable), naming the key.
+    assert scouting_unavailable(_z(listen=["tcp/127.0.0.1:7447"], multicast_scouting=True)) is None
+    assert scouting_unavailable(_z(listen=["tcp/127.0.0.1:7447"], multicast_scouting=True,
+                                   multicast_interface="lo")) is None
+    assert scouting_unavailable(_z(listen=["tcp/192.0.2.7:7447"])) is None  # scouting off
+    missing = scouting_unavailable(_z(listen=["tcp/127.0.0.1:7447"], multicast_scouting=True,
+                                      multicast_interface="nosuchif0"))
+    assert missing is not None and "zenoh.multicast_interface" in missing and "lo" in missing
+    absent = scouting_unavailable(_z(listen=["tcp/192.0.2.7:7447"], multicast_scouting=True))
+    assert absent is not None and absent.startswith("zenoh.listen:")
+    cfg = tmp_path / "scout.toml"
+    cfg.write_text("version = 1\n[zenoh]\nlisten = ['tcp/127.0.0.1:0']\n"
+                   "multicast_scouting = true\nmulticast_interface = 'nosuchif0'\n"
+                   "[state]\nenabled = false\n[recording]\nenabled = false\n")
+    proc = subprocess.run([sys.executable, "-m", "daemon", "run", "--config", str(cfg)],
+                          cwd=Path(__file__).resolve().parents[2], capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 69, proc.stderr
+    assert "zenoh.multicast_interface" in proc.stderr
 
 
 def test_settings_are_accepted_by_zenoh() -> None:
