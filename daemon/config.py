@@ -247,6 +247,9 @@ class Config:
 _REMOVED_KEYS = {
     ("devices", "wheels", "counter_bits"):
         "removed: the DBC defines the tick counters' width (devices.wheels.dbc)",
+    ("vehicle", "wheelbase_m"):
+        "removed: nothing used it; the rear-wheel kinematics take the rear track "
+        "(vehicle.rear_track_m) and the IMU's offset from the rear axle (vehicle.imu_*_m)",
     ("zenoh", "ros2_odometry_key"):
         "removed: [zenoh.ros2] replaces it (enabled, namespace, odom_topic); "
         "zenoh-bridge-ros2dds maps the ROS topic /odom to the key odom, not rt/odom",

@@ -226,6 +226,10 @@ def read_meta(path: Path) -> DatasetMeta:
         raise DatasetError(str(exc)) from None
     except tomllib.TOMLDecodeError as exc:
         raise DatasetError(f"{path}: not valid TOML: {exc}") from exc
+    vehicle = raw.get("vehicle")
+    if isinstance(vehicle, dict):
+        # Written by the simulator before it went (nothing used it; daemon.config says so).
+        vehicle.pop("wheelbase_m", None)
     try:
         meta = build(DatasetMeta, raw)
         check_meta(meta)
@@ -258,6 +262,17 @@ def read_dataset(directory: Path, truth: bool = True) -> Dataset:
         streams[name] = read_csv(path, columns, ranges.get(name))
     return Dataset(imu=streams["imu.csv"], yaw_gyro=streams["yaw_gyro.csv"],
                    wheels=streams["wheels.csv"], meta=meta, truth=streams.get("truth.csv"))
+
+
+def check_navigable(directory: Path, dataset: Dataset) -> None:
+    """What a replay needs beyond readable files: a stationary span that ends inside the data
+    (else the alignment never ends and nothing is published)."""
+    imu, meta = dataset.imu, dataset.meta
+    last = float(imu[-1, 0]) if imu.shape[0] else -math.inf
+    if meta.alignment_end_s > last + 1.5 / meta.sensors.imu_rate_hz:
+        raise DatasetError(f"{directory / 'meta.toml'}: alignment_end_s: the stationary span "
+                           f"ends at {meta.alignment_end_s:g} s, after the last IMU sample "
+                           f"({last:g} s in imu.csv)")
 
 
 def write_dataset(directory: Path, dataset: Dataset) -> None:

@@ -22,7 +22,6 @@ Bound = dict[str, float]
 VEHICLE_BOUNDS: Mapping[str, Bound] = {
     "wheel_radius_m": {"min": 0.05, "max": 2.0},
     "rear_track_m": {"min": 0.2, "max": 5.0},
-    "wheelbase_m": {"min": 0.2, "max": 15.0},
     "imu_forward_m": {"min": -15.0, "max": 15.0},
     "imu_right_m": {"min": -5.0, "max": 5.0},
     "imu_down_m": {"min": -5.0, "max": 5.0},

@@ -47,7 +47,6 @@ class VehicleGeometry:
 
     wheel_radius_m: float = 0.36
     rear_track_m: float = 1.6
-    wheelbase_m: float = 3.2
     imu_forward_m: float = 1.2
     imu_right_m: float = 0.0
     imu_down_m: float = -1.5

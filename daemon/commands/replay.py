@@ -52,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
                   f"({args.dataset})", file=sys.stderr)
             return EX_USAGE
         return run_replay_command([args.dataset], args.out, args.quiet)
-    from daemon.dataset_files import DatasetError, read_dataset, write_csv
+    from daemon.dataset_files import DatasetError, check_navigable, read_dataset, write_csv
     from daemon.progress import Progress
     from fusion.dataset import POSES_COLUMNS
     from fusion.pipeline import PipelineConfig
@@ -60,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         dataset = read_dataset(args.dataset, truth=False)
+        check_navigable(args.dataset, dataset)
     except DatasetError as exc:
         print(f"aided-ins replay: {exc}", file=sys.stderr)
         return EX_DATAERR

@@ -28,7 +28,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_seed(parser)
     parser.add_argument("--out", type=Path, required=True, help="dataset directory to write")
     add_duration(parser, "simulate S seconds: the length of the stationary scenario (default "
-                         "600), the first S seconds of the others (default: all of it)")
+                         "600), the first S seconds of the others, more than their stationary "
+                         "span (default: all of it)")
     parser.add_argument("--clean", action="store_true",
                         help="no sensor errors at all (wheels stay tick-quantised)")
     parser.add_argument("--quiet", action="store_true", help="no progress display")
@@ -50,6 +51,12 @@ def run(args: argparse.Namespace) -> int:
                    progress=lambda fraction: progress.update(90.0 * fraction, "generating"))
     ds = sim.dataset
     if args.duration is not None and not stationary:
+        align = ds.meta.alignment_end_s - float(ds.imu[0, 0])
+        if args.duration <= align:
+            progress.close()
+            raise UsageError(f"--duration {args.duration:g}: {args.scenario} stands still for "
+                             f"its first {align:g} s (its alignment), so that run would never "
+                             f"navigate; give more than {align:g}")
         ds = _first_seconds(ds, args.duration)
     try:
         write_dataset(args.out, ds)

@@ -169,11 +169,15 @@ def test_duration_and_seed_have_one_form_everywhere() -> None:
 
 
 def test_simulate_duration_is_the_first_seconds_of_any_scenario(tmp_path: Path) -> None:
-    assert main(["simulate", "--scenario", "straight", "--duration", "12.5", "--quiet",
+    assert main(["simulate", "--scenario", "straight", "--duration", "42.5", "--quiet",
                  "--out", str(tmp_path / "d")]) == 0
     for name in ("imu.csv", "wheels.csv", "yaw_gyro.csv", "truth.csv"):
         t = np.loadtxt(tmp_path / "d" / name, delimiter=",", skiprows=1, usecols=0)
-        assert t[-1] - t[0] == pytest.approx(12.5, abs=0.011), name
+        assert t[-1] - t[0] == pytest.approx(42.5, abs=0.011), name
+    # Inside the 30 s the truck stands for its alignment, the run would never navigate.
+    assert main(["simulate", "--scenario", "straight", "--duration", "12.5", "--quiet",
+                 "--out", str(tmp_path / "e")]) == 64
+    assert not (tmp_path / "e").exists()
 
 
 def test_fake_duration_is_device_time(tmp_path: Path) -> None:

@@ -137,6 +137,8 @@ CASES: list[tuple[str, Case, str]] = [
                "[devices.wheels]\ndbc = 'TMP/truck.dbc'\n"), "devices.wheels.right_signal: "),
     ("can-interface", _toml("[devices.wheels]\ninterface = 'nosuchcan'\n"),
      "devices.wheels.interface: python-can has no interface 'nosuchcan'"),
+    ("wheelbase-removed", _toml("[vehicle]\nwheelbase_m = 3.2\n"),
+     "vehicle.wheelbase_m: removed"),
     ("counter-bits-removed", _toml("[devices.wheels]\ncounter_bits = 16\n"),
      "devices.wheels.counter_bits: removed"),
     ("imu-rate-absurd", _toml("[sensors]\nimu_rate_hz = 1e300\n"), "sensors.imu_rate_hz"),

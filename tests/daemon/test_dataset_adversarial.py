@@ -89,6 +89,8 @@ CASES: list[tuple[str, Callable[[Path], None], str]] = [
      "meta.toml: origin.latitude_deg"),
     ("meta-span-backwards", _meta("alignment_end_s = 0.0", "alignment_end_s = -5.0"),
      "meta.toml: alignment_end_s"),
+    ("meta-span-after-data", _meta("alignment_end_s = 0.0", "alignment_end_s = 5.0"),
+     "meta.toml: alignment_end_s: the stationary span ends at 5 s, after the last IMU sample"),
     ("meta-non-utf8", _bytes("meta.toml", 2, b" # caf\xe9"), "meta.toml:2: byte 0xe9"),
     ("meta-unknown-key", _meta("[vehicle]", "[vehicle]\ncolour = 'red'"),
      "meta.toml: vehicle.colour: unknown key"),
@@ -165,3 +167,11 @@ def test_simulated_datasets_pass_the_same_rules(tmp_path: Path) -> None:
                  str(tmp_path / "sim"), "--quiet"]) == 0
     ds = read_dataset(tmp_path / "sim")
     assert ds.imu.shape[0] > 1000
+
+
+def test_a_meta_toml_written_before_wheelbase_went_still_reads(tmp_path: Path) -> None:
+    # The simulator wrote vehicle.wheelbase_m until nothing used it; a configuration is told
+    # it was removed (tests/daemon/test_config_adversarial.py), a dataset keeps reading.
+    write_dataset(tmp_path, _dataset())
+    _meta("[vehicle]\n", "[vehicle]\nwheelbase_m = 3.2\n")(tmp_path)
+    assert read_dataset(tmp_path).meta.vehicle == DatasetMeta().vehicle

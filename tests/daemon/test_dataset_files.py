@@ -15,7 +15,8 @@ def make_dataset(with_truth: bool = True) -> Dataset:
     yaw = np.column_stack([t[::2], rng.normal(size=10) * 1e-3])
     wheels = np.column_stack([t[::2], rng.normal(size=(10, 2))])
     truth = np.column_stack([t, rng.normal(size=(20, 9))]) if with_truth else None
-    meta = DatasetMeta(initial_heading_deg=12.5, alignment_end_s=60.0, scenario="unit", seed=3,
+    # The stationary span inside the data (read_dataset checks that too).
+    meta = DatasetMeta(initial_heading_deg=12.5, alignment_end_s=0.05, scenario="unit", seed=3,
                        vehicle=VehicleGeometry(wheel_radius_m=0.351, ticks_per_rev=1000))
     return Dataset(imu=imu, yaw_gyro=yaw, wheels=wheels, meta=meta, truth=truth)
 
