@@ -78,6 +78,7 @@ class Pipeline:
         self.filter: NavFilter | None = None
         self.start_info = StartInfo()
         self.degraded_reason = ""
+        self.nonfinite_t = math.nan  # when the state last stopped being a number (s)
         self._last_t = -math.inf
         self._k = -1  # raw index of the last accepted IMU sample
         self._since_rebase = 0
@@ -398,6 +399,7 @@ class Pipeline:
             # The state is no longer a number: nothing of it can be kept. Start again.
             self.counters.nonfinite_estimates += 1
             self.counters.restarts += 1
+            self.nonfinite_t = t
             log.error("the navigation state is not finite at t=%.3f s: navigation starts again",
                       t)
             self.state = NavState.LOST

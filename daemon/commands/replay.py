@@ -80,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
         return EX_DATAERR
     progress.update(float(events))
     progress.close()
+    nonfinite = pipe.counters.nonfinite_estimates
     if poses.shape[0] == 0:
         print(f"aided-ins replay: {args.dataset}: no pose published (alignment never ended)",
               file=sys.stderr)
@@ -97,4 +98,10 @@ def run(args: argparse.Namespace) -> int:
     info = pipe.start_info
     print(f"navigation started at t={info.t:.2f} s: {info.words()}")
     print(f"{args.out / 'poses.csv'}: {poses.shape[0]} poses")
+    if nonfinite:
+        # The poses are written (the gap shows where), but the run is no result.
+        print(f"aided-ins replay: {args.dataset / 'imu.csv'}: the navigation state stopped "
+              f"being a number at t={pipe.nonfinite_t:.3f} s ({nonfinite} time"
+              f"{'s' if nonfinite > 1 else ''}; navigation started again)", file=sys.stderr)
+        return EX_DATAERR
     return 0

@@ -135,3 +135,25 @@ def test_a_dataset_starting_at_speed_navigates_and_says_so(
     m = compute_metrics(poses, truth)
     assert m.mean_abs_north_m < 1.0 and m.mean_abs_east_m < 1.0, m
     assert min(consistency(poses, truth).values()) >= 0.99
+
+
+def test_a_state_that_stops_being_a_number_fails_the_replay_naming_the_time(
+        dataset_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    # What the pipeline counts (tests/fusion/test_pipeline.py spoils its state to get there)
+    # must not end in exit 0 with poses that quietly skip the restart.
+    import fusion.replay
+
+    real = fusion.replay.replay
+
+    def spoiled(*args: object, **kwargs: object) -> object:
+        poses, pipe = real(*args, **kwargs)  # type: ignore[arg-type]
+        pipe.counters.nonfinite_estimates = 1
+        pipe.nonfinite_t = 81.25
+        return poses, pipe
+
+    monkeypatch.setattr(fusion.replay, "replay", spoiled)
+    assert main(["replay", str(dataset_dir), "--out", str(tmp_path / "o"), "--quiet"]) == 65
+    err = capsys.readouterr().err
+    assert "imu.csv" in err and "t=81.250 s" in err, err
+    assert (tmp_path / "o" / "poses.csv").exists()  # written all the same: nothing is lost

@@ -363,3 +363,19 @@ def test_an_outage_bridged_keeps_the_covariance_a_covariance(loop2: Dataset, off
     assert pipe.counters.gaps_bridged == 1
     assert np.linalg.eigvalsh(pipe.filter.ekf.P).min() > -1e-12
     assert min(consistency(poses, loop2.truth).values()) >= 0.99
+
+
+def test_a_state_that_stops_being_a_number_is_counted_with_its_time(short: Dataset) -> None:
+    # Nothing valid in a sample can do this (the codecs and the dataset reader bound every
+    # value), so the state is spoiled directly: navigation starts again, and the time is kept
+    # for the replay command to name (daemon/commands/replay.py exits 65 with it).
+    ds = _cut(short, 75.0)
+    pipe = Pipeline(PipelineConfig.from_meta(ds.meta, "extended", mcra=False))
+    spoiled_t = math.nan
+    for r in _imu_rows(pipe, ds):
+        pipe.push_imu(ImuSample(*r))
+        if math.isnan(spoiled_t) and pipe.filter is not None and r[0] > 70.0:
+            pipe.filter.nav.vn = math.nan
+            spoiled_t = r[0]
+    assert pipe.counters.nonfinite_estimates >= 1
+    assert spoiled_t <= pipe.nonfinite_t < spoiled_t + 0.1
