@@ -11,7 +11,8 @@ Threads and what they own:
 - the fusion thread: takes each IMU batch as it comes, then the aiding batches queued
   meanwhile, records them in that order (the order replay repeats),
   feeds :class:`daemon.navcore.NavCore`, publishes poses, sends WATCHDOG=1 while healthy,
-  READY=1 once navigating, and judges *lost* (no IMU sample for ``lost_after_s`` of wall time).
+  READY=1 once navigating, and judges the IMU's silence in wall time: *degraded* ("imu late")
+  after ``imu_late_s``, *lost* after ``lost_after_s``.
 - the status thread: 1 Hz status on zenoh, in the recording and as systemd STATUS=.
 - zenoh's own threads run the callbacks (status queries, set_pose), which only copy data.
 
@@ -73,7 +74,11 @@ def _utc_offset_s(time_scale: float = 1.0, origin_s: float = 0.0) -> float:
 
 @dataclass(slots=True)
 class ServiceOptions:
-    lost_after_s: float = 0.2
+    # No IMU sample for imu_late_s of wall time: degraded ("imu late"; the host or the link
+    # stalled, the last pose is getting old); for lost_after_s: lost. One stage only would
+    # either call every scheduling hiccup of a loaded computer lost, or be slow to say so.
+    imu_late_s: float = 0.2
+    lost_after_s: float = 1.0
     status_period_s: float = 1.0
     queue_batches: int = 2000
     read_timeout_s: float = 0.05
@@ -186,6 +191,7 @@ class Service:
         self._pipeline_status: dict[str, Any] = _pipeline_status(self.core.pipeline)
         self._last_pipeline_status_t = -math.inf
         self.state = NavState.INITIALIZING
+        self._imu_late = False  # degraded only because no IMU sample came for imu_late_s
         self._lock = threading.Lock()
         self._status_json = b"{}"
         self._seq = 0
@@ -466,16 +472,23 @@ class Service:
     def _judge(self, now: float) -> None:
         """State, READY=1 and the watchdog, from the fusion thread only."""
         prev = self.state
-        if now - self._last_imu_wall > self.opts.lost_after_s:
+        silent_s = now - self._last_imu_wall
+        self._imu_late = False
+        if silent_s > self.opts.lost_after_s:
             state = NavState.LOST if self.core.counters.imu else NavState.INITIALIZING
         else:
             state = self.core.state
+            if silent_s > self.opts.imu_late_s and state in (NavState.NAVIGATING,
+                                                              NavState.DEGRADED):
+                state, self._imu_late = NavState.DEGRADED, True
         self.state = state
         if state is not prev:
             log.info("state %s -> %s%s", prev, state, self._reasons_text())
-            if state is NavState.LOST and self.core.last_estimate is not None:
-                # Tell pose subscribers that the last pose is no longer a solution.
-                self._publish(replace(self.core.last_estimate, state=NavState.LOST))
+            if (state in (NavState.LOST, NavState.DEGRADED) and self._imu_late_or_lost()
+                    and self.core.last_estimate is not None):
+                # Tell pose subscribers what the last pose is worth now: no new one comes
+                # until the IMU does.
+                self._publish(replace(self.core.last_estimate, state=state))
         if not self._ready_sent and state in (NavState.NAVIGATING, NavState.DEGRADED):
             self._ready_sent = True
             self.notifier.ready(self.status_words())
@@ -511,8 +524,17 @@ class Service:
                 log.exception("status failed")
 
     # ---- status ----------------------------------------------------------------------------
+    def _imu_late_or_lost(self) -> bool:
+        return self._imu_late or self.state is NavState.LOST
+
+    def _problems(self) -> dict[str, str]:
+        p = dict(self.core.problems)
+        if self._imu_late:
+            p["imu"] = "late"
+        return p
+
     def _reasons_text(self) -> str:
-        p = self.core.problems
+        p = self._problems()
         return (": " + ", ".join(f"{k} {v}" for k, v in sorted(p.items()))) if p else ""
 
     def status_words(self) -> str:
@@ -552,8 +574,8 @@ class Service:
             "uptime_s": now - self._started,
             "state": str(self.state),
             "words": self.status_words(),
-            "degraded": self.core.problems if self.state is NavState.DEGRADED else {},
-            "problems": dict(self.core.problems),
+            "degraded": self._problems() if self.state is NavState.DEGRADED else {},
+            "problems": self._problems(),
             "sensors": sensors,
             "fusion": {
                 "imu": c.imu, "yaw_gyro": c.yaw_gyro, "wheels": c.wheels,

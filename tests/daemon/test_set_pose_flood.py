@@ -31,7 +31,7 @@ t = time.monotonic()
 for i in range(int(sys.argv[3])):
     pub.put(payloads[i & 3])
 print(json.dumps({"seconds": time.monotonic() - t}), flush=True)
-time.sleep(0.5)
+sys.stdin.readline()  # the test says when the daemon has them all: closing drops what is queued
 s.close()
 """
 
@@ -50,15 +50,22 @@ def test_flood_of_invalid_set_pose(bench: Bench) -> None:
     assert first is not None, bench.daemon_log.read_text()[-3000:]
     poses_before = len(bench.pose_objects())
     t0 = time.monotonic()
-    proc = subprocess.run([sys.executable, "-c", _FLOODER, bench.endpoint,
-                           f"{bench.opts.prefix}/set_pose", str(FLOOD)],
-                          capture_output=True, text=True, timeout=120,
-                          cwd=Path(__file__).resolve().parents[2])
-    assert proc.returncode == 0, proc.stderr
+    proc = subprocess.Popen([sys.executable, "-c", _FLOODER, bench.endpoint,
+                             f"{bench.opts.prefix}/set_pose", str(FLOOD)],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True,
+                            cwd=Path(__file__).resolve().parents[2])
+    assert proc.stdout is not None and proc.stdin is not None
+    sent = proc.stdout.readline().strip()
     flood_s = time.monotonic() - t0
-    # The daemon has counted them all once its status says so.
+    # The daemon has counted them all once its status says so (on a loaded machine the last
+    # ones are still queued in the sender when it has put them).
     hit = bench.poll_status(
         lambda s: s["zenoh"]["set_pose"]["received"] >= FLOOD, 60.0, period_s=0.5)
+    proc.stdin.write("\n")
+    proc.stdin.flush()
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0 and sent, err
     assert hit is not None, (bench.latest_status() or {}).get("zenoh")
     counters = hit[1]["zenoh"]["set_pose"]
     # A summary line comes at most every 10 s: wait for the one after the flood.
@@ -68,8 +75,9 @@ def test_flood_of_invalid_set_pose(bench: Bench) -> None:
     log_text = bench.daemon_log.read_text()
     lines = [line for line in log_text.splitlines() if "set_pose" in line]
     states = [p["state"] for p in bench.pose_objects()[poses_before:]]
-    print(f"flood of {FLOOD} in {flood_s:.1f} s (sender {proc.stdout.strip()}); counters "
+    print(f"flood of {FLOOD} in {flood_s:.1f} s (sender {sent}); counters "
           f"{counters}; {len(lines)} log lines; poses during and after: {len(states)}")
+    assert sent.startswith('{"seconds"'), sent
     assert counters["received"] == FLOOD and counters["accepted"] == 0
     assert counters["rejected"] + counters["rate_limited"] == FLOOD
     assert counters["rejected"] <= 10 + 10 * (flood_s + 2)  # only the budget is parsed

@@ -56,13 +56,18 @@ def test_vanish_silence_and_recovery(make_bench: Callable[[], Bench]) -> None:
     bench.pause_fake("wheels", False)
     assert bench.poll_status(lambda s: "wheels" not in s["problems"], 5.0) is not None
 
-    # The IMU stops: lost within a fraction of a second; the last pose is marked lost.
+    # The IMU stops: degraded (imu late) within a fraction of a second, lost within about
+    # one; the last pose is published again, degraded then lost.
     bench.pause_fake("dmars", True)
     t_pause = time.monotonic()
+    late = bench.poll_status(lambda s: s["problems"].get("imu") == "late", 5.0)
+    assert late is not None and late[0] - t_pause < 1.0, daemon_log(bench)
+    assert late[1]["state"] in ("degraded", "lost")
     lost = bench.poll_status(lambda s: s["state"] == "lost", 5.0)
-    assert lost is not None and lost[0] - t_pause < 1.0
+    assert lost is not None and lost[0] - t_pause < 2.0
     assert lost[1]["words"] == "lost: no IMU data" or lost[1]["words"].startswith("lost")
-    assert any(p["state"] == "lost" for p in bench.pose_objects())
+    states = [p["state"] for p in bench.pose_objects()]
+    assert "lost" in states and states.index("lost") > 0
     bench.pause_fake("dmars", False)
     again = bench.poll_status(lambda s: s["state"] in ("navigating", "degraded"), 5.0)
     assert again is not None, daemon_log(bench)
