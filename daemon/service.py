@@ -484,7 +484,7 @@ class Service:
         self.state = state
         if state is not prev:
             log.info("state %s -> %s%s", prev, state, self._reasons_text())
-            if (state in (NavState.LOST, NavState.DEGRADED) and self._imu_late_or_lost()
+            if ((self._imu_late or state is NavState.LOST)
                     and self.core.last_estimate is not None):
                 # Tell pose subscribers what the last pose is worth now: no new one comes
                 # until the IMU does.
@@ -524,9 +524,6 @@ class Service:
                 log.exception("status failed")
 
     # ---- status ----------------------------------------------------------------------------
-    def _imu_late_or_lost(self) -> bool:
-        return self._imu_late or self.state is NavState.LOST
-
     def _problems(self) -> dict[str, str]:
         p = dict(self.core.problems)
         if self._imu_late:
