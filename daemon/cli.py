@@ -63,12 +63,23 @@ def version() -> str:
         return "unknown (not installed)"
 
 
+class _Version(argparse.Action):
+    """``--version``, asking the package metadata only when given: importing
+    importlib.metadata costs every other command ~20 ms of start-up."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: object, option_string: str | None = None) -> None:
+        print(f"aided-ins {version()}")  # to standard output, as argparse's own action
+        parser.exit()
+
+
 def build_parser() -> Parser:
     parser = Parser(
         prog="aided-ins",
         description="MCRA noise reduction and multi-aided INS for a ground vehicle.",
     )
-    parser.add_argument("--version", action="version", version=f"aided-ins {version()}")
+    parser.add_argument("--version", action=_Version, nargs=0,
+                        help="show program's version number and exit")
     parser.add_argument("-v", "--verbose", action="count", default=0,
                         help="more log output (-vv for debug)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
