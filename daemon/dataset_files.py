@@ -19,7 +19,7 @@ import numpy as np
 
 from daemon import limits
 from daemon.schema import SchemaError, build, check_bounds, dumps_toml, to_dict
-from daemon.textfile import MIB, TextFileError, decode, read_text
+from daemon.textfile import MIB, TextFileError, decode, read_bytes, read_text
 from fusion.dataset import (
     IMU_COLUMNS,
     POSES_COLUMNS,
@@ -49,8 +49,8 @@ MAX_CSV_BYTES = 1024 * MIB
 MAX_META_BYTES = 1 * MIB
 # What the fast path hands to numpy: decimal numbers, separators, line ends. Anything else (nan,
 # inf, names, underscores, which numpy and Python read differently) takes the slow path, which
-# reports the line.
-_PLAIN = re.compile(r"[0-9eE+\-., \t\r\n]*")
+# reports the line. Tested by deleting these bytes (bytes.translate: a third of a regex's time).
+_PLAIN_BYTES = b"0123456789eE+-., \t\r\n"
 _NUMBER = re.compile(r"\s*[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\s*")
 
 # Column -> (largest magnitude, what that limit is) for the streams a sensor measured.
@@ -77,6 +77,15 @@ def sensor_ranges(meta: DatasetMeta) -> dict[str, Ranges]:
         "yaw_gyro.csv": {"rate": yaw},
         "wheels.csv": {"left_rad_s": wheel, "right_rad_s": wheel},
     }
+
+
+def _lines(text: str) -> list[str]:
+    """The lines split on \n only (as numpy does, so that line numbers agree with an editor's),
+    without the empty one after a final line end."""
+    lines = text.split("\n")
+    if lines and lines[-1] == "":
+        lines.pop()
+    return lines
 
 
 def _bad_line(path: Path, lines: list[str], columns: int) -> DatasetError:
@@ -110,13 +119,14 @@ def _parse_cells(path: Path, lines: list[str], columns: int) -> FloatArray:
                     dtype=np.float64).reshape(len(lines) - 1, columns)
 
 
-def _fast_parse(text: str, body_start: int, rows: int, columns: int) -> FloatArray | None:
-    """numpy's reader on plain decimal text of the expected shape; None: take the slow path."""
-    if not _PLAIN.fullmatch(text, body_start):
-        return None
+def _fast_parse(body: bytes, rows: int, columns: int) -> FloatArray | None:
+    """numpy's reader on plain decimal text of the expected shape (``body``: the bytes after
+    the header line; as bytes, not text, numpy reads it without a copy of four bytes a
+    character); None: take the slow path."""
+    if body.translate(None, _PLAIN_BYTES):
+        return None  # a byte that is none of those
     try:
-        data = np.loadtxt(io.StringIO(text[body_start:]), delimiter=",", ndmin=2,
-                          dtype=np.float64)
+        data = np.loadtxt(io.BytesIO(body), delimiter=",", ndmin=2, dtype=np.float64)
     except ValueError:
         return None
     return data if data.shape == (rows, columns) else None
@@ -129,16 +139,16 @@ def read_csv(path: Path, columns: tuple[str, ...], ranges: Ranges | None = None)
     is rejected with the line (a 1e300 in one cell would otherwise poison every estimate).
     """
     try:
-        text = read_text(path, MAX_CSV_BYTES, regular_only=True)
+        raw = read_bytes(path, MAX_CSV_BYTES, regular_only=True)
+        text = decode(path, raw)
     except TextFileError as exc:
         raise DatasetError(str(exc)) from None
-    # Split on \n only (as numpy does), so that line numbers agree with an editor's.
-    lines = text.split("\n")
-    if lines and lines[-1] == "":
-        lines.pop()
-    if not lines:
+    if not text:
         raise DatasetError(f"{path}:1: empty file, expected a header row")
-    header = [h.strip() for h in lines[0].rstrip("\r").split(",")]
+    # The data lines as _lines would give them, counted: the list itself (a string per line,
+    # a fifth of numpy's parsing time) is only made for the slow path.
+    rows = text.count("\n") - (1 if text.endswith("\n") else 0)
+    header = [h.strip() for h in text.partition("\n")[0].rstrip("\r").split(",")]
     missing = [c for c in columns if c not in header]
     if missing:
         raise DatasetError(f"{path}:1: missing column(s) {', '.join(missing)}")
@@ -147,11 +157,11 @@ def read_csv(path: Path, columns: tuple[str, ...], ranges: Ranges | None = None)
         raise DatasetError(f"{path}:1: unknown column(s) {', '.join(unknown)}")
     if len(set(header)) != len(header):
         raise DatasetError(f"{path}:1: a column name appears twice")
-    if len(lines) == 1:
+    if rows == 0:
         data = np.empty((0, len(header)))
     else:
-        fast = _fast_parse(text, len(lines[0]) + 1, len(lines) - 1, len(header))
-        data = fast if fast is not None else _parse_cells(path, lines, len(header))
+        fast = _fast_parse(raw[raw.index(b"\n") + 1:], rows, len(header))
+        data = fast if fast is not None else _parse_cells(path, _lines(text), len(header))
     bad = ~np.isfinite(data)
     if bad.any():
         row, col = np.argwhere(bad)[0]
