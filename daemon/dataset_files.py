@@ -47,6 +47,7 @@ class DatasetError(ValueError):
 # wrong path or a device from being read whole into memory.
 MAX_CSV_BYTES = 1024 * MIB
 MAX_META_BYTES = 1 * MIB
+_WRITE_BLOCK = 4096  # rows formatted at once by write_csv
 # What the fast path hands to numpy: decimal numbers, separators, line ends. Anything else (nan,
 # inf, names, underscores, which numpy and Python read differently) takes the slow path, which
 # reports the line. Tested by deleting these bytes (bytes.translate: a third of a regex's time).
@@ -204,11 +205,16 @@ def write_csv(path: Path, columns: tuple[str, ...], data: FloatArray) -> None:
     """Write with 17 significant digits so that reading back gives the same floats."""
     if data.ndim != 2 or data.shape[1] != len(columns):
         raise ValueError(f"{path.name}: data shape {data.shape} does not match {columns}")
-    # One format string per row and one write: a third faster than np.savetxt, whose
-    # per-row work is this same formatting plus a write call.
-    row = ",".join(["%.17g"] * len(columns))
-    lines = [",".join(columns), *[row % tuple(r) for r in data.tolist()], ""]
-    path.write_text("\n".join(lines), encoding="utf-8")
+    # One %-format per block of rows: a format per row (its tuple, its string, the join)
+    # costs a third more than the digits themselves.
+    row = ",".join(["%.17g"] * len(columns)) + "\n"
+    block = row * _WRITE_BLOCK
+    with path.open("w", encoding="utf-8") as f:
+        f.write(",".join(columns) + "\n")
+        for start in range(0, data.shape[0], _WRITE_BLOCK):
+            part = data[start:start + _WRITE_BLOCK]
+            fmt = block if part.shape[0] == _WRITE_BLOCK else row * part.shape[0]
+            f.write(fmt % tuple(part.ravel().tolist()))
 
 
 def check_meta(meta: DatasetMeta) -> None:
