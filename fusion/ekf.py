@@ -176,6 +176,37 @@ class FilterParams:
         return replace(self, gate=False)
 
 
+def inverse(S: FloatArray) -> FloatArray | None:
+    """S⁻¹ of a square matrix, None if singular. A source measures one to three values, and
+    at that size numpy.linalg.inv's checks and its LAPACK call cost several times the
+    arithmetic: the closed form (the adjugate over the determinant) instead. 1x1 gives
+    LAPACK's bits (1/s); 2x2 and 3x3 agree with it to rounding."""
+    d = S.shape[0]
+    if d == 1:
+        s = float(S[0, 0])
+        return None if s == 0.0 else np.array([[1.0 / s]])
+    if d == 2:
+        a, b, c, e = S.ravel().tolist()
+        det = a * e - b * c
+        if det == 0.0:
+            return None
+        return np.array([[e / det, -b / det], [-c / det, a / det]])
+    if d == 3:
+        a, b, c, e, f, g, h, i, j = S.ravel().tolist()
+        # Cofactors of the first row give the determinant; the rest the adjugate.
+        c00, c01, c02 = f * j - g * i, g * h - e * j, e * i - f * h
+        det = a * c00 + b * c01 + c * c02
+        if det == 0.0:
+            return None
+        return np.array([[c00 / det, (c * i - b * j) / det, (b * g - c * f) / det],
+                         [c01 / det, (a * j - c * h) / det, (c * e - a * g) / det],
+                         [c02 / det, (b * h - a * i) / det, (a * f - b * e) / det]])
+    try:
+        return np.linalg.inv(S).astype(np.float64, copy=False)
+    except np.linalg.LinAlgError:
+        return None
+
+
 @dataclass(slots=True)
 class Fused:
     """One source's test against the filter: innovation, its covariance's diagonal, NIS."""
@@ -284,12 +315,11 @@ class ErrorStateEkf:
         innov = z - H @ self.x
         PHt = P @ H.T
         S = H @ PHt + R
-        try:
-            Sinv = np.linalg.inv(S)
-        except np.linalg.LinAlgError:
-            return Fused(False, innov.tolist(), np.diag(S).tolist(), math.inf)
+        Sinv = inverse(S)
+        if Sinv is None:
+            return Fused(False, innov.tolist(), S.diagonal().tolist(), math.inf)
         nis = float(innov @ Sinv @ innov)
-        result = Fused(False, innov.tolist(), np.diag(S).tolist(), nis)
+        result = Fused(False, innov.tolist(), S.diagonal().tolist(), nis)
         if not math.isfinite(nis) or (gate > 0.0 and nis > gate):
             return result
         K = PHt @ Sinv
