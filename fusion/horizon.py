@@ -24,7 +24,8 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import Protocol
+from collections.abc import Callable
+from typing import Protocol, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,6 +47,21 @@ class Denoiser(Protocol):
     def push_sample(self, values: list[float]) -> FloatArray: ...
 
 
+class BlockDenoiser(Denoiser, Protocol):
+    """A denoiser whose output can only change once a block of ``hop`` samples is complete
+    (MCRA: a hop of its frames). The horizon keeps the samples and pushes them a block at a
+    time (``push``: (n, 3) samples in, those that became final out): the same output at the
+    same sample, for one call a block instead of one a sample."""
+
+    @property
+    def hop(self) -> int: ...
+
+    @property
+    def pushed(self) -> int: ...
+
+    def push(self, x: FloatArray) -> FloatArray: ...
+
+
 class PassThrough:
     """The denoiser with MCRA off: every sample is final at once."""
 
@@ -61,6 +77,15 @@ class DelayedHorizon:
     def __init__(self, denoiser: Denoiser, reorder_window_s: float, counters: Counters) -> None:
         self.denoiser = denoiser
         self.delay = int(denoiser.latency_samples)
+        hop: int = getattr(denoiser, "hop", 1)  # 1: not a BlockDenoiser
+        blocks = cast(BlockDenoiser, denoiser)
+        self._push_block: Callable[[FloatArray], FloatArray] | None = (
+            blocks.push if hop > 1 else None)
+        self._hop = hop
+        # The samples of the block being filled (flat) and how many it still needs; the first
+        # block completes the denoiser's own (a fresh one has none).
+        self._block: list[float] = []
+        self._block_left = hop - blocks.pushed % hop if hop > 1 else 1
         self.window_s = reorder_window_s
         self.counters = counters
         # Raw samples waiting for the filter: (k, t, ax, ay, az, gx, gy, gz); denoised
@@ -80,10 +105,28 @@ class DelayedHorizon:
         self._last_k_t = (-1, -math.inf)
 
     # ---- IMU --------------------------------------------------------------------------------
+    def _denoise(self, ax: float, ay: float, az: float) -> FloatArray | None:
+        """One sample into the denoiser; the samples that became final (None: none did)."""
+        push = self._push_block
+        if push is None:
+            return self.denoiser.push_sample([ax, ay, az])
+        block = self._block
+        block.append(ax)
+        block.append(ay)
+        block.append(az)
+        self._block_left -= 1
+        if self._block_left:
+            return None
+        out = push(np.array(block).reshape(-1, 3))
+        block.clear()
+        self._block_left = self._hop
+        return out
+
     def warm(self, ax: float, ay: float, az: float) -> None:
         """A sample before navigation starts: it only fills the denoiser's frames."""
-        for _ in self.denoiser.push_sample([ax, ay, az]):
-            self._den_next += 1
+        out = self._denoise(ax, ay, az)
+        if out is not None:
+            self._den_next += out.shape[0]
 
     def add_imu(self, k: int, t: float, ax: float, ay: float, az: float, gx: float, gy: float,
                 gz: float, first_k: int, max_gap_s: float) -> None:
@@ -93,8 +136,8 @@ class DelayedHorizon:
             self._raw_from, self._raw_until = k - self.delay, k + self.delay
         self._last_k_t = (k, t)
         self._raw.append((k, t, ax, ay, az, gx, gy, gz))
-        out = self.denoiser.push_sample([ax, ay, az])
-        if out.shape[0]:
+        out = self._denoise(ax, ay, az)
+        if out is not None and out.shape[0]:
             for a in out.tolist():
                 if self._den_next > first_k:
                     self._den.append((a[0], a[1], a[2]))

@@ -10,10 +10,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from fusion.counters import Counters
 from fusion.dataset import Dataset, FloatArray
+from fusion.horizon import DelayedHorizon
+from fusion.mcra import Mcra
 from fusion.measurements import ImuSample, NavState, WheelSample, YawGyroSample
 from fusion.metrics import compute_metrics
-from fusion.pipeline import PassThrough, Pipeline, PipelineConfig
+from fusion.pipeline import PassThrough, Pipeline, PipelineConfig, make_denoiser
 from fusion.pose import estimate_row
 from fusion.replay import replay
 from fusion.sim import SensorErrors, SimRun, SlipEpisode, simulate
@@ -238,6 +241,49 @@ class _DelayedPassThrough:
 
     def push_sample(self, values: list[float]) -> FloatArray:
         return PassThrough().push_sample(values)
+
+
+class _OneAtATime:
+    """MCRA as a Denoiser without the block calls: the horizon pushes it sample by sample."""
+
+    def __init__(self, mcra: Mcra) -> None:
+        self.mcra = mcra
+        self.latency_samples = mcra.latency_samples
+
+    def push_sample(self, values: list[float]) -> FloatArray:
+        return self.mcra.push_sample(values)
+
+
+def test_mcra_pushed_a_block_at_a_time_gives_the_poses_of_one_sample_at_a_time(
+        short: Dataset) -> None:
+    """The horizon keeps a hop of samples and pushes them at once: bit-identical poses."""
+    config = PipelineConfig.from_meta(short.meta, "extended", mcra=True, free=True)
+    rows = []
+    for blocks in (True, False):
+        mcra = make_denoiser(config)
+        assert isinstance(mcra, Mcra)
+        pipe = Pipeline(config, denoiser=mcra if blocks else _OneAtATime(mcra))
+        rows.append([estimate_row(e) for r in short.imu.tolist()
+                     if (e := pipe.push_imu(ImuSample(*r))) is not None])
+    assert len(rows[0]) > 1000 and rows[0] == rows[1]
+
+
+def test_the_horizon_pushes_mcra_blocks_when_its_hops_complete() -> None:
+    """Its output comes at the same samples as one sample at a time, also from an MCRA that
+    had samples before (the first block completes its hop)."""
+    x = np.random.default_rng(5).standard_normal((2000, 3)).tolist()
+    emitted = []
+    for blocks in (True, False):
+        mcra = Mcra()
+        for r in x[:123]:
+            mcra.push_sample(r)
+        horizon = DelayedHorizon(mcra if blocks else _OneAtATime(mcra), 0.1, Counters())
+        seen = []
+        for r in x[123:]:
+            horizon.warm(*r)
+            seen.append(mcra.emitted)
+        emitted.append(seen)
+    assert emitted[0] == emitted[1] and emitted[0][-1] > 1000
 
 
 def test_predictor_over_the_mcra_horizon_is_exact_on_clean_data(run: SimRun) -> None:
