@@ -222,6 +222,8 @@ class ErrorStateEkf:
 
     ``x`` is the error estimate accumulated by the sources of one update (fused one after
     another); the filter feeds it back into the nominal state and zeroes it (:meth:`take`).
+    Products are ``np.dot``, not ``@``: the same BLAS call, bit for bit, without the
+    generalised-ufunc set-up, which at 18 x 18 and smaller costs as much as the product.
     """
 
     __slots__ = ("F", "I", "P", "Q", "n", "params", "x")
@@ -274,8 +276,8 @@ class ErrorStateEkf:
         a = F * dt
         # Eq. 17 keeps the first-order term; the extended mode adds the second (over a 0.1 s
         # step it carries tilt into position).
-        phi = self.I + a + 0.5 * (a @ a) if self.params.extended else self.I + a
-        P = phi @ self.P @ phi.T
+        phi = self.I + a + 0.5 * np.dot(a, a) if self.params.extended else self.I + a
+        P = np.dot(np.dot(phi, self.P), phi.T)
         q = self.Q if extra_q is None else self.Q + extra_q
         P.flat[:: self.n + 1] += q * dt  # the diagonal, as a strided view
         self.P = 0.5 * (P + P.T)
@@ -312,20 +314,20 @@ class ErrorStateEkf:
         and, unless its normalised innovation squared exceeds ``gate`` (0: no gate), fuse it
         (x and P). The test is reported either way."""
         P = self.P
-        innov = z - H @ self.x
-        PHt = P @ H.T
-        S = H @ PHt + R
+        innov = z - np.dot(H, self.x)
+        PHt = np.dot(P, H.T)
+        S = np.dot(H, PHt) + R
         Sinv = inverse(S)
         if Sinv is None:
             return Fused(False, innov.tolist(), S.diagonal().tolist(), math.inf)
-        nis = float(innov @ Sinv @ innov)
+        nis = float(np.dot(np.dot(innov, Sinv), innov))
         result = Fused(False, innov.tolist(), S.diagonal().tolist(), nis)
         if not math.isfinite(nis) or (gate > 0.0 and nis > gate):
             return result
-        K = PHt @ Sinv
-        self.x = self.x + K @ innov
-        IKH = self.I - K @ H
-        P = IKH @ P @ IKH.T + K @ R @ K.T
+        K = np.dot(PHt, Sinv)
+        self.x = self.x + np.dot(K, innov)
+        IKH = self.I - np.dot(K, H)
+        P = np.dot(np.dot(IKH, P), IKH.T) + np.dot(np.dot(K, R), K.T)
         self.P = 0.5 * (P + P.T)
         result.accepted = True
         return result
@@ -338,8 +340,8 @@ class ErrorStateEkf:
     def horizon(self, dt: float) -> FloatArray:
         """The covariance ``dt`` ahead with the last transition model (not stored)."""
         a = self.F * dt
-        phi = self.I + a + 0.5 * (a @ a)
-        P = phi @ self.P @ phi.T
+        phi = self.I + a + 0.5 * np.dot(a, a)
+        P = np.dot(np.dot(phi, self.P), phi.T)
         P.flat[:: self.n + 1] += self.Q * dt  # the diagonal, as a strided view
         return P
 
