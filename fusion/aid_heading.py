@@ -77,7 +77,7 @@ class KvhHeading:
     def add(self, t: float, rate: float, nav: Strapdown, wy: float) -> None:
         """One KVH sample (the mean rate since the previous one, rate or incremental mode);
         ``wy``: the corrected y gyro rate of the last filter step."""
-        roll, pitch, _ = nav.euler()
+        roll, pitch = nav.roll_pitch()
         c = nav.dcm()
         win = nav.nav_rate()
         # Body rates relative to NED: remove C_bⁿᵀ ω_in; then the ZYX yaw rate (eq. 27).

@@ -31,10 +31,11 @@ from fusion.navfilter import NavFilter
 from fusion.pose import Pose
 from fusion.published_sigma import published_sigmas
 from fusion.rotation import (
-    quat_euler,
     quat_mul,
     quat_normalized,
+    quat_roll_pitch,
     quat_to_dcm,
+    quat_yaw,
     rotvec_quat,
     sculling_dv,
 )
@@ -194,7 +195,6 @@ class OutputPredictor:
         # What track() found for the sample publish() turns into a pose.
         self._d = self._dn = self._de = self._dd = 0.0
         self._qw, self._qx, self._qy, self._qz = 1.0, 0.0, 0.0, 0.0
-        self._roll = self._pitch = 0.0
 
     def start(self, k: int, t: float) -> None:
         """Navigation starts at raw sample ``k``: nothing is integrated yet."""
@@ -259,7 +259,7 @@ class OutputPredictor:
         an, ae, ad = 2.0 * wn + en, ee, 2.0 * wd + ed
         vn, ve, vd = nav.vn, nav.ve, nav.vd
         pn, pe, pd = self.frame.ned(nav.lat, nav.lon, nav.h)
-        yaw = quat_euler(qw, qx, qy, qz)[2]
+        yaw = quat_yaw(qw, qx, qy, qz)
         pub = self._pub_ring[j % self.size]
         if pub.k == j:
             dyaw = math.remainder(pub.yaw - yaw, 2.0 * math.pi)
@@ -329,13 +329,12 @@ class OutputPredictor:
         ove = ve + m10 * du0 + m11 * du1 + m12 * du2 - (ad * dn - an * dd)
         ovd = vd + m20 * du0 + m21 * du1 + m22 * du2 + b.g * d - (an * de - ae * dn)
         qw, qx, qy, qz = quat_mul(b.bw, b.bx, b.by, b.bz, ent.qw, ent.qx, ent.qy, ent.qz)
-        roll, pitch, yaw = quat_euler(qw, qx, qy, qz)
+        yaw = quat_yaw(qw, qx, qy, qz)  # roll and pitch only for a pose (publish)
         pub = self._pub_ring[k % self.size]
         pub.k, pub.n, pub.e, pub.d, pub.vn, pub.ve, pub.vd, pub.yaw = (
             k, b.pn + dn, b.pe + de, b.pd + dd, ovn, ove, ovd, yaw)
         self._d, self._dn, self._de, self._dd = d, dn, de, dd
         self._qw, self._qx, self._qy, self._qz = qw, qx, qy, qz
-        self._roll, self._pitch = roll, pitch
 
     def publish(self, k: int, t: float) -> bool:
         """The pose at raw sample ``k`` into :attr:`pose`; False (and the pose kept) if it is
@@ -347,7 +346,7 @@ class OutputPredictor:
         hd2 = 0.5 * d * d
         ovn, ove, ovd, yaw = pub.vn, pub.ve, pub.vd, pub.yaw
         qw, qx, qy, qz = self._qw, self._qx, self._qy, self._qz
-        roll, pitch = self._roll, self._pitch
+        roll, pitch = quat_roll_pitch(qw, qx, qy, qz)
         s = self._std
         s0, s1, s3, s4 = s[0], s[1], s[3], s[4]
         # Turning over the horizon uncovers the accelerometer-bias/tilt ambiguity that the

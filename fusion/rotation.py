@@ -56,11 +56,22 @@ def rotvec_quat(x: float, y: float, z: float) -> Quat:
 
 def quat_euler(qw: float, qx: float, qy: float, qz: float) -> Vec3:
     """Roll, pitch, yaw (rad, ZYX) of a unit quaternion."""
+    roll, pitch = quat_roll_pitch(qw, qx, qy, qz)
+    return roll, pitch, quat_yaw(qw, qx, qy, qz)
+
+
+# The parts of quat_euler on their own: per sample, the callers need only some of the three
+# (each an atan2 or asin).
+def quat_roll_pitch(qw: float, qx: float, qy: float, qz: float) -> tuple[float, float]:
+    """Roll and pitch (rad, ZYX) of a unit quaternion."""
     roll = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
     s = 2.0 * (qw * qy - qz * qx)
-    pitch = math.asin(1.0 if s > 1.0 else -1.0 if s < -1.0 else s)
-    yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-    return roll, pitch, yaw
+    return roll, math.asin(1.0 if s > 1.0 else -1.0 if s < -1.0 else s)
+
+
+def quat_yaw(qw: float, qx: float, qy: float, qz: float) -> float:
+    """Yaw (rad, ZYX) of a unit quaternion."""
+    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
 
 def euler_quat(roll: float, pitch: float, yaw: float) -> Quat:

@@ -25,6 +25,7 @@ from fusion.rotation import (
     quat_euler,
     quat_mul,
     quat_normalized,
+    quat_roll_pitch,
     quat_to_dcm,
     rotvec_quat,
     sculling_dv,
@@ -53,6 +54,9 @@ class Strapdown:
 
     def euler(self) -> Vec3:
         return quat_euler(self.qw, self.qx, self.qy, self.qz)
+
+    def roll_pitch(self) -> tuple[float, float]:
+        return quat_roll_pitch(self.qw, self.qx, self.qy, self.qz)
 
     def dcm(self) -> tuple[float, float, float, float, float, float, float, float, float]:
         return quat_to_dcm(self.qw, self.qx, self.qy, self.qz)
