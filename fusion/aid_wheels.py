@@ -57,13 +57,14 @@ def _rows(c: Dcm, vn: float, ve: float, vd: float, axes: tuple[int, ...], states
           extended: bool) -> FloatArray:
     """H rows of the body-frame velocity components ``axes``: Cᵀ on δV and, in the extended
     mode, -Cᵀ [v×] on φ."""
-    cm = np.array(c).reshape(3, 3)
     h = np.zeros((len(axes), states))
-    ct = cm.T[list(axes)]
-    h[:, V0:V0 + 3] = ct
+    # Cᵀ's rows ``axes`` (C's columns) item by item: a fancy index costs more than all of them.
+    ct = h[:, V0:V0 + 3]
+    for row, a in enumerate(axes):
+        ct[row, 0], ct[row, 1], ct[row, 2] = c[a], c[3 + a], c[6 + a]
     if extended:
         vx = np.array([[0.0, -vd, ve], [vd, 0.0, -vn], [-ve, vn, 0.0]])
-        h[:, A0:A0 + 3] = -ct @ vx
+        h[:, A0:A0 + 3] = np.dot(-ct, vx)  # np.dot, as fusion.ekf's products
     return h
 
 
@@ -113,7 +114,8 @@ class WheelWindow:
         h = _rows(c, vn, ve, vd, (0, 1), states, fp.extended)
         if fp.extended:
             h[0, SC] = -self.speed_sum * inv
-        r = np.diag([fp.wheel_speed_std ** 2 * inv + extra_var, fp.nhc_lateral_std ** 2])
+        r = np.array([[fp.wheel_speed_std ** 2 * inv + extra_var, 0.0],
+                      [0.0, fp.nhc_lateral_std ** 2]])
         return z, h, r
 
 
@@ -128,8 +130,10 @@ def nhc_measurement(c: Dcm, vn: float, ve: float, vd: float, wb: Vec3, geo: Vehi
     lever = imu_velocity(0.0, wx, wy, wz, fx, fy, fz)
     body = ((c[0] * vn + c[3] * ve + c[6] * vd), (c[1] * vn + c[4] * ve + c[7] * vd),
             (c[2] * vn + c[5] * ve + c[8] * vd))
-    axes = (1, 2) if sideways else (2,)
-    z = np.array([body[a] - lever[a] for a in axes])
-    h = _rows(c, vn, ve, vd, axes, states, fp.extended)
-    stds = {1: fp.nhc_lateral_std, 2: fp.nhc_vertical_std}
-    return z, h, np.diag([stds[a] ** 2 for a in axes])
+    vertical = body[2] - lever[2]
+    if sideways:
+        return (np.array([body[1] - lever[1], vertical]),
+                _rows(c, vn, ve, vd, (1, 2), states, fp.extended),
+                np.array([[fp.nhc_lateral_std ** 2, 0.0], [0.0, fp.nhc_vertical_std ** 2]]))
+    return (np.array([vertical]), _rows(c, vn, ve, vd, (2,), states, fp.extended),
+            np.array([[fp.nhc_vertical_std ** 2]]))
