@@ -176,6 +176,37 @@ class FilterParams:
         return replace(self, gate=False)
 
 
+def inverse(S: FloatArray) -> FloatArray | None:
+    """S⁻¹ of a square matrix, None if singular. A source measures one to three values, and
+    at that size numpy.linalg.inv's checks and its LAPACK call cost several times the
+    arithmetic: the closed form (the adjugate over the determinant) instead. 1x1 gives
+    LAPACK's bits (1/s); 2x2 and 3x3 agree with it to rounding."""
+    d = S.shape[0]
+    if d == 1:
+        s = float(S[0, 0])
+        return None if s == 0.0 else np.array([[1.0 / s]])
+    if d == 2:
+        a, b, c, e = S.ravel().tolist()
+        det = a * e - b * c
+        if det == 0.0:
+            return None
+        return np.array([[e / det, -b / det], [-c / det, a / det]])
+    if d == 3:
+        a, b, c, e, f, g, h, i, j = S.ravel().tolist()
+        # Cofactors of the first row give the determinant; the rest the adjugate.
+        c00, c01, c02 = f * j - g * i, g * h - e * j, e * i - f * h
+        det = a * c00 + b * c01 + c * c02
+        if det == 0.0:
+            return None
+        return np.array([[c00 / det, (c * i - b * j) / det, (b * g - c * f) / det],
+                         [c01 / det, (a * j - c * h) / det, (c * e - a * g) / det],
+                         [c02 / det, (b * h - a * i) / det, (a * f - b * e) / det]])
+    try:
+        return np.linalg.inv(S).astype(np.float64, copy=False)
+    except np.linalg.LinAlgError:
+        return None
+
+
 @dataclass(slots=True)
 class Fused:
     """One source's test against the filter: innovation, its covariance's diagonal, NIS."""
@@ -191,6 +222,8 @@ class ErrorStateEkf:
 
     ``x`` is the error estimate accumulated by the sources of one update (fused one after
     another); the filter feeds it back into the nominal state and zeroes it (:meth:`take`).
+    Products are ``np.dot``, not ``@``: the same BLAS call, bit for bit, without the
+    generalised-ufunc set-up, which at 18 x 18 and smaller costs as much as the product.
     """
 
     __slots__ = ("F", "I", "P", "Q", "n", "params", "x")
@@ -243,8 +276,8 @@ class ErrorStateEkf:
         a = F * dt
         # Eq. 17 keeps the first-order term; the extended mode adds the second (over a 0.1 s
         # step it carries tilt into position).
-        phi = self.I + a + 0.5 * (a @ a) if self.params.extended else self.I + a
-        P = phi @ self.P @ phi.T
+        phi = self.I + a + 0.5 * np.dot(a, a) if self.params.extended else self.I + a
+        P = np.dot(np.dot(phi, self.P), phi.T)
         q = self.Q if extra_q is None else self.Q + extra_q
         P.flat[:: self.n + 1] += q * dt  # the diagonal, as a strided view
         self.P = 0.5 * (P + P.T)
@@ -281,21 +314,20 @@ class ErrorStateEkf:
         and, unless its normalised innovation squared exceeds ``gate`` (0: no gate), fuse it
         (x and P). The test is reported either way."""
         P = self.P
-        innov = z - H @ self.x
-        PHt = P @ H.T
-        S = H @ PHt + R
-        try:
-            Sinv = np.linalg.inv(S)
-        except np.linalg.LinAlgError:
-            return Fused(False, innov.tolist(), np.diag(S).tolist(), math.inf)
-        nis = float(innov @ Sinv @ innov)
-        result = Fused(False, innov.tolist(), np.diag(S).tolist(), nis)
+        innov = z - np.dot(H, self.x)
+        PHt = np.dot(P, H.T)
+        S = np.dot(H, PHt) + R
+        Sinv = inverse(S)
+        if Sinv is None:
+            return Fused(False, innov.tolist(), S.diagonal().tolist(), math.inf)
+        nis = float(np.dot(np.dot(innov, Sinv), innov))
+        result = Fused(False, innov.tolist(), S.diagonal().tolist(), nis)
         if not math.isfinite(nis) or (gate > 0.0 and nis > gate):
             return result
-        K = PHt @ Sinv
-        self.x = self.x + K @ innov
-        IKH = self.I - K @ H
-        P = IKH @ P @ IKH.T + K @ R @ K.T
+        K = np.dot(PHt, Sinv)
+        self.x = self.x + np.dot(K, innov)
+        IKH = self.I - np.dot(K, H)
+        P = np.dot(np.dot(IKH, P), IKH.T) + np.dot(np.dot(K, R), K.T)
         self.P = 0.5 * (P + P.T)
         result.accepted = True
         return result
@@ -308,8 +340,8 @@ class ErrorStateEkf:
     def horizon(self, dt: float) -> FloatArray:
         """The covariance ``dt`` ahead with the last transition model (not stored)."""
         a = self.F * dt
-        phi = self.I + a + 0.5 * (a @ a)
-        P = phi @ self.P @ phi.T
+        phi = self.I + a + 0.5 * np.dot(a, a)
+        P = np.dot(np.dot(phi, self.P), phi.T)
         P.flat[:: self.n + 1] += self.Q * dt  # the diagonal, as a strided view
         return P
 
