@@ -117,7 +117,7 @@ class DelayedHorizon:
         self._block_left -= 1
         if self._block_left:
             return None
-        out = push(np.array(block).reshape(-1, 3))
+        out = push(np.array(block, dtype=np.float64).reshape(-1, 3))  # no dtype discovery
         block.clear()
         self._block_left = self._hop
         return out

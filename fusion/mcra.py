@@ -362,7 +362,8 @@ class Mcra:
                     first = block[:min(real, self._m)].mean(axis=0).tolist()
                     z1, z2 = steady_state(self._iir)
                     self._zi = [z1 * v for v in first] + [z2 * v for v in first]
-                base = np.array(filter_rows(self._iir, block.ravel().tolist(), c, self._zi))
+                base = np.array(filter_rows(self._iir, block.ravel().tolist(), c, self._zi),
+                                dtype=np.float64)  # the dtype given: no discovery per item
                 np.subtract(block.T, base.reshape(real, c).T, out=resid[:, :real])
             else:
                 resid[:, :real] = block.T

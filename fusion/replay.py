@@ -13,6 +13,7 @@ until the next install (``fusion/__init__.py``).
 from __future__ import annotations
 
 import math
+import struct
 from array import array
 from collections.abc import Callable
 
@@ -35,17 +36,24 @@ def replay(dataset: Dataset, config: PipelineConfig,
     # sample, the aiding events up to its time.
     a_times = np.concatenate([yg[:, 0], wh[:, 0]])
     order = np.argsort(a_times, kind="stable")
-    # Columns as lists (a few big lists, not one small list per row: cheaper to build).
-    yt, yr = yg[:, 0].tolist(), yg[:, 1].tolist()
-    wt, wl, wr = wh[:, 0].tolist(), wh[:, 1].tolist(), wh[:, 2].tolist()
-    it, iax, iay, iaz, igx, igy, igz = imu[:, :7].T.tolist()
+    # Columns as lists (a few big lists, not one small list per row: cheaper to build), typed
+    # as lists of floats: the compiled loop then reads them natively.
+    yt: list[float] = yg[:, 0].tolist()
+    yr: list[float] = yg[:, 1].tolist()
+    wt: list[float] = wh[:, 0].tolist()
+    wl: list[float] = wh[:, 1].tolist()
+    wr: list[float] = wh[:, 2].tolist()
+    cols: list[list[float]] = imu[:, :7].T.tolist()
+    it, iax, iay, iaz, igx, igy, igz = cols
     ny = len(yt)
     events: list[int] = order.tolist()  # < ny: a KVH sample, else wheel sample (index - ny)
     upto: list[int] = np.searchsorted(a_times[order], imu[:, 0], side="right").tolist()
     upto.append(len(events))  # after the last IMU sample: the rest
     # The poses' columns as raw doubles: no Python object per value for the garbage
-    # collector to walk.
+    # collector to walk. A pose goes in packed (struct): array.extend converts item by item,
+    # at three times the cost.
     out = array("d")
+    pack = struct.Struct(f"{POSE_WIDTH}d").pack
     step = max(len(it) // 50, 1)
     a = 0
     for i in range(len(it) + 1):
@@ -62,11 +70,11 @@ def replay(dataset: Dataset, config: PipelineConfig,
             break
         p = pipe.imu(it[i], iax[i], iay[i], iaz[i], igx[i], igy[i], igz[i])
         if p is not None:
-            out.extend((p.t, p.north_m, p.east_m, p.down_m, p.vn, p.ve, p.vd,
-                        p.roll_rad / _DEG, p.pitch_rad / _DEG, p.yaw_rad / _DEG,
-                        p.std_north_m, p.std_east_m, p.std_down_m, p.std_vn, p.std_ve,
-                        p.std_vd, p.std_roll_rad / _DEG, p.std_pitch_rad / _DEG,
-                        p.std_yaw_rad / _DEG))
+            out.frombytes(pack(p.t, p.north_m, p.east_m, p.down_m, p.vn, p.ve, p.vd,
+                               p.roll_rad / _DEG, p.pitch_rad / _DEG, p.yaw_rad / _DEG,
+                               p.std_north_m, p.std_east_m, p.std_down_m, p.std_vn, p.std_ve,
+                               p.std_vd, p.std_roll_rad / _DEG, p.std_pitch_rad / _DEG,
+                               p.std_yaw_rad / _DEG))
         if progress is not None and i % step == 0:
             progress(float(i + a))
     if not out:
