@@ -47,9 +47,18 @@ class Parser(argparse.ArgumentParser):
         self.exit(EX_USAGE, f"{self.prog}: error: {message}\n")
 
 
-def _command_modules() -> list[ModuleType]:
+def _command_names() -> list[str]:
     found = pkgutil.iter_modules(commands.__path__)
-    names = sorted(m.name for m in found if not m.name.startswith("_"))
+    return sorted(m.name for m in found if not m.name.startswith("_"))
+
+
+def _command_modules(only: str | None = None) -> list[ModuleType]:
+    """The command modules (``only``: the one of that command name alone, if there is one)."""
+    names = _command_names()
+    if only is not None and only.replace("-", "_") in names:
+        module = importlib.import_module(f"daemon.commands.{only.replace('-', '_')}")
+        if only == module.NAME:
+            return [module]
     return [importlib.import_module(f"daemon.commands.{name}") for name in names]
 
 
@@ -73,7 +82,9 @@ class _Version(argparse.Action):
         parser.exit()
 
 
-def build_parser() -> Parser:
+def build_parser(only: str | None = None) -> Parser:
+    """The command line; ``only``: with that subcommand alone (the others' modules are not
+    imported), for parsing a command line that names it."""
     parser = Parser(
         prog="aided-ins",
         description="MCRA noise reduction and multi-aided INS for a ground vehicle.",
@@ -83,7 +94,7 @@ def build_parser() -> Parser:
     parser.add_argument("-v", "--verbose", action="count", default=0,
                         help="more log output (-vv for debug)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for module in _command_modules():
+    for module in _command_modules(only):
         p = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
         module.add_arguments(p)
         p.set_defaults(handler=module.run, usage_parser=p)
@@ -108,8 +119,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BROKEN_PIPE
 
 
+def _named_command(argv: Sequence[str]) -> str | None:
+    """The subcommand a command line names, if the whole parser is not needed for it: the first
+    word that is not an option (the top-level options take no value), unless a help option
+    comes before it (the help lists every command)."""
+    for word in argv:
+        if word in ("-h", "--help"):
+            return None
+        if not word.startswith("-"):
+            return word
+    return None
+
+
 def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
-    parser = build_parser()
+    # Only the named command's module is imported (each one imported costs start-up); an
+    # unknown name or none gets the whole parser, and its message lists every command.
+    parser = build_parser(_named_command(sys.argv[1:] if argv is None else argv))
     args, extra = parser.parse_known_args(argv)
     if extra:  # reported by the (sub)command they were given to, with its usage line
         usage: argparse.ArgumentParser = getattr(args, "usage_parser", parser)
