@@ -43,6 +43,8 @@ class KvhHeading:
     anchor_t: float
     anchor_var: float
     extra_drift: float
+    _tol_params: FilterParams | None
+    _tol_fixed: float
 
     def __init__(self) -> None:
         self.yaw_rad = self.t = self.rate = self.bias_rad_s = 0.0
@@ -52,6 +54,9 @@ class KvhHeading:
         self.anchor_var = 0.0
         # A bias step seen by the yaw-gyro monitor (rad/s): the reference drifts this fast.
         self.extra_drift = 0.0
+        # plausible()'s tolerance without the per-sample terms, and the parameters it is for.
+        self._tol_params = None
+        self._tol_fixed = 0.0
 
     def start(self, yaw_rad: float, t: float, var: float) -> None:
         """Anchor the integral at ``yaw_rad`` (known to ``var``) at ``t``."""
@@ -68,10 +73,12 @@ class KvhHeading:
         changed over it). The tolerance: six sigma of both gyros' white noise over one KVH
         interval, both biases at their datasheet figures, the rate change, and 1 % of the rate
         for their scale factors."""
-        dt = 1.0 / fp.kvh_rate_hz
-        noise = math.sqrt(fp.gyro_arw ** 2 / dt + fp.kvh_arw ** 2 / dt)
-        tol = (6.0 * noise + 3.0 * (fp.gyro_bias + fp.kvh_bias) + imu_spread
-               + 0.01 * abs(imu_rate_z))
+        if fp is not self._tol_params:  # the fixed part, once per set of parameters
+            dt = 1.0 / fp.kvh_rate_hz
+            noise = math.sqrt(fp.gyro_arw ** 2 / dt + fp.kvh_arw ** 2 / dt)
+            self._tol_fixed = 6.0 * noise + 3.0 * (fp.gyro_bias + fp.kvh_bias)
+            self._tol_params = fp
+        tol = self._tol_fixed + imu_spread + 0.01 * abs(imu_rate_z)
         return abs(rate - self.bias_rad_s - imu_rate_z) <= tol
 
     def add(self, t: float, rate: float, nav: Strapdown, wy: float) -> None:

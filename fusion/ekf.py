@@ -279,7 +279,8 @@ class ErrorStateEkf:
         phi = self.I + a + 0.5 * np.dot(a, a) if self.params.extended else self.I + a
         P = np.dot(np.dot(phi, self.P), phi.T)
         q = self.Q if extra_q is None else self.Q + extra_q
-        P.flat[:: self.n + 1] += q * dt  # the diagonal, as a strided view
+        # The diagonal as a strided view (np.dot's result is C-ordered: reshape is a view).
+        P.reshape(-1)[:: self.n + 1] += q * dt
         self.P = 0.5 * (P + P.T)
 
     def model(self, fn: float, fe: float, fd: float, c: tuple[float, ...],
@@ -342,7 +343,7 @@ class ErrorStateEkf:
         a = self.F * dt
         phi = self.I + a + 0.5 * np.dot(a, a)
         P = np.dot(np.dot(phi, self.P), phi.T)
-        P.flat[:: self.n + 1] += self.Q * dt  # the diagonal, as a strided view
+        P.reshape(-1)[:: self.n + 1] += self.Q * dt  # the diagonal, as in propagate
         return P
 
     def decouple(self, i: int, var: float) -> None:
