@@ -34,8 +34,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 # A recording replays with the configuration it recorded: these options, changed from their
 # defaults, are refused for one rather than dropped.
-_FILTER_OPTIONS = (("mode", "--mode", "extended"), ("no_mcra", "--no-mcra", False),
-                   ("free", "--free", False), ("pose_rate_hz", "--pose-rate-hz", 50.0))
+_FILTER_OPTIONS = (("mode", "--mode"), ("no_mcra", "--no-mcra"), ("free", "--free"),
+                   ("pose_rate_hz", "--pose-rate-hz"))
+
+
+def _changed_filter_options(args: argparse.Namespace) -> list[str]:
+    parser = argparse.ArgumentParser(add_help=False)
+    add_arguments(parser)  # the defaults, from where they are defined
+    return [flag for name, flag in _FILTER_OPTIONS
+            if getattr(args, name) != parser.get_default(name)]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -44,8 +51,7 @@ def run(args: argparse.Namespace) -> int:
         # A daemon recording (MCAP): daemon/mcap_replay.py replays and checks it.
         from daemon.mcap_replay import run_replay_command
 
-        given = [flag for name, flag, default in _FILTER_OPTIONS
-                 if getattr(args, name) != default]
+        given = _changed_filter_options(args)
         if given:
             print(f"aided-ins replay: {', '.join(given)}: only for a dataset directory; a "
                   f"recording replays with the configuration it was recorded with "
