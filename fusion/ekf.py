@@ -314,6 +314,8 @@ class ErrorStateEkf:
         """Test one source's ``z = H x + ν`` (ν ~ N(0, R)) against the error estimate so far
         and, unless its normalised innovation squared exceeds ``gate`` (0: no gate), fuse it
         (x and P). The test is reported either way."""
+        if H.shape[0] == 1:
+            return self._fuse_one(float(z[0]), H, float(R[0, 0]), gate)
         P = self.P
         innov = z - np.dot(H, self.x)
         PHt = np.dot(P, H.T)
@@ -329,6 +331,28 @@ class ErrorStateEkf:
         self.x = self.x + np.dot(K, innov)
         IKH = self.I - np.dot(K, H)
         P = np.dot(np.dot(IKH, P), IKH.T) + np.dot(np.dot(K, R), K.T)
+        self.P = 0.5 * (P + P.T)
+        result.accepted = True
+        return result
+
+    def _fuse_one(self, z: float, H: FloatArray, r: float, gate: float) -> Fused:
+        """:meth:`fuse` of a single value: the innovation, its variance and the test in
+        scalars, the gain a column divided by the variance (no inverse, half the numpy calls;
+        most sources measure one value). Equal to the general path to rounding."""
+        P = self.P
+        PHt = np.dot(P, H.T)
+        innov = z - float(np.dot(H, self.x)[0])
+        s = float(np.dot(H, PHt)[0, 0]) + r
+        if s == 0.0:
+            return Fused(False, [innov], [s], math.inf)
+        nis = innov * innov / s
+        result = Fused(False, [innov], [s], nis)
+        if not math.isfinite(nis) or (gate > 0.0 and nis > gate):
+            return result
+        K = PHt / s
+        self.x = self.x + K[:, 0] * innov
+        IKH = self.I - np.dot(K, H)
+        P = np.dot(np.dot(IKH, P), IKH.T) + np.dot(K * r, K.T)
         self.P = 0.5 * (P + P.T)
         result.accepted = True
         return result
