@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fusion.counters import Counters
+from fusion.floats import finite
 
 FloatArray = NDArray[np.float64]
 
@@ -180,7 +181,7 @@ class DelayedHorizon:
         """Count a KVH sample; False if invalid or not newer than the previous one."""
         c = self.counters
         c.yaw += 1
-        if not (valid and math.isfinite(t) and math.isfinite(rate)):
+        if not (valid and finite(t) and finite(rate)):
             c.yaw_invalid += 1
             return False
         if t <= self._yaw_last_t:
@@ -193,7 +194,7 @@ class DelayedHorizon:
         """Count a wheel sample; False if invalid or not newer than the previous one."""
         c = self.counters
         c.wheels += 1
-        if not (valid and math.isfinite(t) and math.isfinite(left) and math.isfinite(right)):
+        if not (valid and finite(t) and finite(left) and finite(right)):
             c.wheels_invalid += 1
             return False
         if t <= self._wheel_last_t:

@@ -33,6 +33,7 @@ import math
 from fusion.counters import Counters
 from fusion.earth import LocalFrame
 from fusion.ekf import A0, EK, P0, ErrorStateEkf
+from fusion.floats import finite
 from fusion.horizon import YAW_GYRO, DelayedHorizon, Denoiser, PassThrough
 from fusion.mcra import Mcra
 from fusion.measurements import Estimate, ImuSample, NavState, WheelSample, YawGyroSample
@@ -303,7 +304,7 @@ class Pipeline:
         c.imu += 1
         # One check for all: a NaN or infinity anywhere makes the sum non-finite (so does an
         # absurd 1e308, which is no sample either).
-        if not math.isfinite(t + ax + ay + az + gx + gy + gz):
+        if not finite(t + ax + ay + az + gx + gy + gz):
             c.imu_nonfinite += 1
             return None
         fp = self.config.filter

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 
+from fusion.floats import finite
 from fusion.measurements import Estimate, NavState
 
 _DEG = math.pi / 180.0
@@ -69,7 +70,7 @@ class Pose:
 
     def is_finite(self) -> bool:
         # One check for all: a NaN or infinity anywhere makes the sum non-finite.
-        return math.isfinite(
+        return finite(
             self.t + self.north_m + self.east_m + self.down_m + self.vn + self.ve + self.vd
             + self.roll_rad + self.pitch_rad + self.yaw_rad + self.std_north_m + self.std_east_m
             + self.std_down_m + self.std_vn + self.std_ve + self.std_vd + self.std_roll_rad
