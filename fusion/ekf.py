@@ -177,14 +177,11 @@ class FilterParams:
 
 
 def inverse(S: FloatArray) -> FloatArray | None:
-    """S⁻¹ of a square matrix, None if singular. A source measures one to three values, and
-    at that size numpy.linalg.inv's checks and its LAPACK call cost several times the
-    arithmetic: the closed form (the adjugate over the determinant) instead. 1x1 gives
-    LAPACK's bits (1/s); 2x2 and 3x3 agree with it to rounding."""
+    """S⁻¹ of a square matrix, None if singular. A source measures two or three values (one:
+    :meth:`ErrorStateEkf.fuse` divides), and at that size numpy.linalg.inv's checks and its
+    LAPACK call cost several times the arithmetic: the closed form (the adjugate over the
+    determinant) instead, equal to LAPACK's to rounding."""
     d = S.shape[0]
-    if d == 1:
-        s = float(S[0, 0])
-        return None if s == 0.0 else np.array([[1.0 / s]])
     if d == 2:
         a, b, c, e = S.ravel().tolist()
         det = a * e - b * c
