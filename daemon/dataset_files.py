@@ -8,7 +8,6 @@ or a time that does not increase rejects the file with its path, line number and
 
 from __future__ import annotations
 
-import io
 import math
 import re
 import tomllib
@@ -47,9 +46,8 @@ class DatasetError(ValueError):
 # wrong path or a device from being read whole into memory.
 MAX_CSV_BYTES = 1024 * MIB
 MAX_META_BYTES = 1 * MIB
-_WRITE_BLOCK = 4096  # rows formatted at once by write_csv
-# What the fast path hands to numpy: decimal numbers, separators, line ends. Anything else (nan,
-# inf, names, underscores, which numpy and Python read differently) takes the slow path, which
+# What the fast path hands to Arrow: decimal numbers, separators, line ends. Anything else (nan,
+# inf, names, underscores, which Arrow and Python read differently) takes the slow path, which
 # reports the line. Tested by deleting these bytes (bytes.translate: a third of a regex's time).
 _PLAIN_BYTES = b"0123456789eE+-., \t\r\n"
 _NUMBER = re.compile(r"\s*[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\s*")
@@ -120,17 +118,36 @@ def _parse_cells(path: Path, lines: list[str], columns: int) -> FloatArray:
                     dtype=np.float64).reshape(len(lines) - 1, columns)
 
 
-def _fast_parse(body: bytes, rows: int, columns: int) -> FloatArray | None:
-    """numpy's reader on plain decimal text of the expected shape (``body``: the bytes after
-    the header line; as bytes, not text, numpy reads it without a copy of four bytes a
-    character); None: take the slow path."""
+def _fast_parse(body: bytes, rows: int, header: list[str]) -> FloatArray | None:
+    """Arrow's CSV reader on plain decimal text of the expected shape (``body``: the bytes
+    after the header line); None: take the slow path. Arrow parses a 17-digit decimal with
+    fast_float, correctly rounded like Python's float but about six times faster (Python's
+    dtoa falls back to big integers beyond 15 digits); the property test
+    ``test_fast_and_slow_csv_paths_agree`` holds the two paths to the same floats."""
     if body.translate(None, _PLAIN_BYTES):
         return None  # a byte that is none of those
+    import pyarrow as pa  # noqa: PLC0415 - ~30 ms, only for the commands that read CSVs
+    import pyarrow.csv as pa_csv  # noqa: PLC0415
+
+    columns = len(header)
     try:
-        data = np.loadtxt(io.BytesIO(body), delimiter=",", ndmin=2, dtype=np.float64)
-    except ValueError:
+        table = pa_csv.read_csv(
+            pa.py_buffer(body),
+            read_options=pa_csv.ReadOptions(column_names=[str(i) for i in range(columns)],
+                                            use_threads=False),
+            parse_options=pa_csv.ParseOptions(delimiter=",", quote_char=False),
+            # An empty cell is no number: no null values, every column a float.
+            convert_options=pa_csv.ConvertOptions(
+                column_types={str(i): pa.float64() for i in range(columns)},
+                null_values=[], strings_can_be_null=False, quoted_strings_can_be_null=False))
+    except (pa.ArrowInvalid, pa.ArrowTypeError):
+        return None  # a line the slow path will name
+    if table.num_rows != rows:  # an empty line Arrow skipped: the slow path names it
         return None
-    return data if data.shape == (rows, columns) else None
+    data = np.empty((rows, columns))
+    for i, column in enumerate(table.columns):
+        data[:, i] = column.to_numpy()
+    return data
 
 
 def read_csv(path: Path, columns: tuple[str, ...], ranges: Ranges | None = None) -> FloatArray:
@@ -161,7 +178,7 @@ def read_csv(path: Path, columns: tuple[str, ...], ranges: Ranges | None = None)
     if rows == 0:
         data = np.empty((0, len(header)))
     else:
-        fast = _fast_parse(raw[raw.index(b"\n") + 1:], rows, len(header))
+        fast = _fast_parse(raw[raw.index(b"\n") + 1:], rows, header)
         data = fast if fast is not None else _parse_cells(path, _lines(text), len(header))
     bad = ~np.isfinite(data)
     if bad.any():
@@ -202,19 +219,20 @@ def read_poses(path: Path) -> FloatArray:
 
 
 def write_csv(path: Path, columns: tuple[str, ...], data: FloatArray) -> None:
-    """Write with 17 significant digits so that reading back gives the same floats."""
+    """Write each float in the fewest digits that read back as the same float (Arrow's
+    shortest round-trip formatting: ``0.005``, not ``0.0050000000000000001``), about three
+    times faster than ``%.17g`` through Python; NaN and infinities as ``nan``, ``inf``."""
     if data.ndim != 2 or data.shape[1] != len(columns):
         raise ValueError(f"{path.name}: data shape {data.shape} does not match {columns}")
-    # One %-format per block of rows: a format per row (its tuple, its string, the join)
-    # costs a third more than the digits themselves.
-    row = ",".join(["%.17g"] * len(columns)) + "\n"
-    block = row * _WRITE_BLOCK
-    with path.open("w", encoding="utf-8") as f:
-        f.write(",".join(columns) + "\n")
-        for start in range(0, data.shape[0], _WRITE_BLOCK):
-            part = data[start:start + _WRITE_BLOCK]
-            fmt = block if part.shape[0] == _WRITE_BLOCK else row * part.shape[0]
-            f.write(fmt % tuple(part.ravel().tolist()))
+    import pyarrow as pa  # noqa: PLC0415 - as in _fast_parse
+    import pyarrow.csv as pa_csv  # noqa: PLC0415
+
+    table = pa.table({str(i): np.ascontiguousarray(data[:, i], dtype=np.float64)
+                      for i in range(len(columns))})
+    with path.open("wb") as f:
+        f.write((",".join(columns) + "\n").encode())
+        pa_csv.write_csv(table, f, write_options=pa_csv.WriteOptions(include_header=False,
+                                                                      quoting_style="none"))
 
 
 def check_meta(meta: DatasetMeta) -> None:

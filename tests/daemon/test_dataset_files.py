@@ -1,9 +1,21 @@
 """Dataset directories: round trip and every kind of malformed file."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from daemon.dataset_files import DatasetError, read_csv, read_dataset, write_dataset
+from daemon.dataset_files import (
+    DatasetError,
+    _fast_parse,
+    _parse_cells,
+    read_csv,
+    read_dataset,
+    write_csv,
+    write_dataset,
+)
 from fusion.dataset import IMU_COLUMNS, Dataset, DatasetMeta, VehicleGeometry
 
 
@@ -91,3 +103,43 @@ def test_bad_meta_is_rejected(tmp_path, meta, message):
     (tmp_path / "meta.toml").write_text(meta)
     with pytest.raises(DatasetError, match=message):
         read_dataset(tmp_path)
+
+
+_ANY_FLOAT = st.floats(allow_nan=False, allow_infinity=False, width=64)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(_ANY_FLOAT, _ANY_FLOAT), min_size=1, max_size=30))
+def test_any_finite_float_is_written_and_read_back_exactly(tmp_path_factory, rows):
+    """write_csv's shortest digits and read_csv's fast path, over subnormals, -0.0, extremes."""
+    t = np.arange(len(rows), dtype=np.float64)  # read_csv holds the first column to increase
+    data = np.column_stack([t, np.array(rows, dtype=np.float64)])
+    path = tmp_path_factory.mktemp("csv") / "three.csv"
+    write_csv(path, ("t", "a", "b"), data)
+    back = read_csv(path, ("t", "a", "b"))
+    assert np.array_equal(back.view(np.uint64), data.view(np.uint64))  # -0.0 too
+
+
+# Cells built from the bytes the fast path accepts, most of them numbers in every spelling.
+_CELL = st.one_of(
+    _ANY_FLOAT.map(repr), _ANY_FLOAT.map(lambda x: f"{x:.17g}"),
+    _ANY_FLOAT.map(lambda x: f"{x:.25e}"), st.integers(-10**30, 10**30).map(str),
+    st.text(alphabet="0123456789eE+-. \t", max_size=8))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.tuples(_CELL, _CELL), min_size=1, max_size=5), st.sampled_from(["\n", "\r\n"]))
+def test_fast_and_slow_csv_paths_agree(rows, newline):
+    """Arrow's reader (the fast path) gives the floats Python's float gives (the slow path),
+    or declines; it never accepts a cell the slow path rejects."""
+    body = "".join(",".join(r) + newline for r in rows)
+    text = "a,b\n" + body
+    fast = _fast_parse(body.encode(), len(rows), ["a", "b"])
+    lines = text.split("\n")[:-1]
+    try:
+        slow = _parse_cells(Path("x.csv"), lines, 2)
+    except DatasetError:
+        assert fast is None
+        return
+    if fast is not None:
+        assert np.array_equal(fast.view(np.uint64), slow.view(np.uint64))
