@@ -126,8 +126,8 @@ def _fast_parse(body: bytes, rows: int, header: list[str]) -> FloatArray | None:
     ``test_fast_and_slow_csv_paths_agree`` holds the two paths to the same floats."""
     if body.translate(None, _PLAIN_BYTES):
         return None  # a byte that is none of those
-    import pyarrow as pa  # noqa: PLC0415 - ~30 ms, only for the commands that read CSVs
-    import pyarrow.csv as pa_csv  # noqa: PLC0415
+    import pyarrow as pa  # ~30 ms: only the commands that read CSVs pay it
+    import pyarrow.csv as pa_csv
 
     columns = len(header)
     try:
@@ -224,8 +224,8 @@ def write_csv(path: Path, columns: tuple[str, ...], data: FloatArray) -> None:
     times faster than ``%.17g`` through Python; NaN and infinities as ``nan``, ``inf``."""
     if data.ndim != 2 or data.shape[1] != len(columns):
         raise ValueError(f"{path.name}: data shape {data.shape} does not match {columns}")
-    import pyarrow as pa  # noqa: PLC0415 - as in _fast_parse
-    import pyarrow.csv as pa_csv  # noqa: PLC0415
+    import pyarrow as pa
+    import pyarrow.csv as pa_csv
 
     table = pa.table({str(i): np.ascontiguousarray(data[:, i], dtype=np.float64)
                       for i in range(len(columns))})
