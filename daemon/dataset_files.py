@@ -158,15 +158,18 @@ def read_csv(path: Path, columns: tuple[str, ...], ranges: Ranges | None = None)
     """
     try:
         raw = read_bytes(path, MAX_CSV_BYTES, regular_only=True)
-        text = decode(path, raw)
+        # The header line as text; the rest is decoded only for the slow path (what the fast
+        # path accepts is ASCII).
+        newline = raw.find(b"\n")
+        first = decode(path, raw if newline < 0 else raw[:newline])
     except TextFileError as exc:
         raise DatasetError(str(exc)) from None
-    if not text:
+    if not raw:
         raise DatasetError(f"{path}:1: empty file, expected a header row")
-    # The data lines as _lines would give them, counted: the list itself (a string per line,
-    # a fifth of numpy's parsing time) is only made for the slow path.
-    rows = text.count("\n") - (1 if text.endswith("\n") else 0)
-    header = [h.strip() for h in text.partition("\n")[0].rstrip("\r").split(",")]
+    # The data lines as _lines would give them, counted in the bytes: the list of lines (a
+    # string each) is only made for the slow path.
+    rows = raw.count(b"\n") - (1 if raw.endswith(b"\n") else 0)
+    header = [h.strip() for h in first.rstrip("\r").split(",")]
     missing = [c for c in columns if c not in header]
     if missing:
         raise DatasetError(f"{path}:1: missing column(s) {', '.join(missing)}")
@@ -178,8 +181,14 @@ def read_csv(path: Path, columns: tuple[str, ...], ranges: Ranges | None = None)
     if rows == 0:
         data = np.empty((0, len(header)))
     else:
-        fast = _fast_parse(raw[raw.index(b"\n") + 1:], rows, header)
-        data = fast if fast is not None else _parse_cells(path, _lines(text), len(header))
+        fast = _fast_parse(raw[newline + 1:], rows, header)
+        if fast is None:
+            try:
+                text = decode(path, raw)
+            except TextFileError as exc:
+                raise DatasetError(str(exc)) from None
+            fast = _parse_cells(path, _lines(text), len(header))
+        data = fast
     bad = ~np.isfinite(data)
     if bad.any():
         row, col = np.argwhere(bad)[0]
