@@ -443,10 +443,10 @@ class NavFilter:
         r = self.config.vehicle.wheel_radius_m * (1.0 + self.scale)
         speed, accel, accel_std = fit_speed([t for t, _ in wheels_after],
                                             [w * r for _, w in wheels_after])
-        _, fx, fy, fz, _gx, gy, gz = imu_after
+        _, fx, fy, fz, gx, gy, gz = imu_after
         ba, bg = self.ba, self.bg
-        roll, pitch = level(fx - ba[0], fy - ba[1], fz - ba[2], gy - bg[1], gz - bg[2], speed,
-                            accel)
+        roll, pitch = level(fx - ba[0], fy - ba[1], fz - ba[2], gx - bg[0], gy - bg[1],
+                            gz - bg[2], speed, accel, lever_m(self.config.vehicle))
         n = max(1.0, self.config.moving_window_s * fp.imu_rate_hz)
         return roll, pitch, (fp.accel_bias ** 2 + accel_std ** 2
                              + fp.accel_vibration ** 2 * fp.imu_rate_hz / n) / nav.g ** 2

@@ -14,7 +14,11 @@ Three ways in, chosen from what the samples show, never from an assumption they 
   velocity from the wheel speed along the vehicle's x axis, roll and pitch from the specific
   force less the wheel-derived acceleration ``(V̇, V ω_z, -V ω_y)`` (along track, centripetal),
   biases unknown (their datasheet σ), covariances to match; the position is carried over the
-  window by dead reckoning.
+  window by dead reckoning. The wheels measure the road contact under the rear axle and the
+  IMU sits a lever arm from it: its velocity, its centripetal acceleration and its path over
+  the window are the contact's plus the body's rotation about it (in a curve they differ by
+  more than the sensors' errors), and roll and pitch, the window's mean, are carried to its
+  end at the mean rates.
 - **Restored**: a saved state (:mod:`fusion.navstate`) is the prior of either way: a parked
   restart navigates at once from the saved heading; a restart while driving continues from the
   saved position, carried by the encoders' counters over the time the daemon was down.
@@ -37,11 +41,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fusion.aid_wheels import lever_m
 from fusion.dead_reckoning import DeadReckoning
 from fusion.earth import OMEGA_IE_RAD_S, earth_rate, gravity, radii
 from fusion.ekf import A0, BA0, BG0, BK, EK, P0, SC, V0, ErrorStateEkf
 from fusion.navstate import Prior, SavedState
-from fusion.odometry import axle_speed
+from fusion.odometry import axle_speed, imu_velocity
 from fusion.pipeline_config import PipelineConfig
 from fusion.rotation import euler_quat, quat_euler, quat_to_dcm
 from fusion.strapdown import Strapdown
@@ -269,11 +274,21 @@ def fit_speed(ts: list[float], vs: list[float]) -> tuple[float, float, float]:
     return float(v.mean()) + slope * float(t[-1] - t.mean()), slope, sigma
 
 
-def level(fx: float, fy: float, fz: float, wy: float, wz: float, speed_mps: float,
-          accel_mps2: float) -> tuple[float, float]:
+def level(fx: float, fy: float, fz: float, wx: float, wy: float, wz: float, speed_mps: float,
+          accel_mps2: float, lever: tuple[float, float, float]) -> tuple[float, float]:
     """Roll and pitch of a truck driving along its x axis: gravity in the body is the kinematic
-    acceleration ``(V̇, V ω_z, -V ω_y)`` less the specific force."""
-    gx, gy, gz = accel_mps2 - fx, speed_mps * wz - fy, -speed_mps * wy - fz
+    acceleration less the specific force. The road contact under the rear axle accelerates by
+    ``(V̇, V ω_z, -V ω_y)``; the IMU, ``lever`` (forward, right, down) from it, adds its own
+    centripetal term ``ω × (ω × r)`` (in a 150 m curve at 15 m/s, 1.2 m ahead of the axle:
+    0.012 m/s² along x, more than a tactical accelerometer's bias, 1.2 mrad of pitch if taken
+    for gravity). The ``ω̇ × r`` term of a changing turn is left to the window's noise."""
+    rx, ry, rz = lever
+    # ω × r, then ω × (ω × r)
+    ux, uy, uz = wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx
+    cx, cy, cz = wy * uz - wz * uy, wz * ux - wx * uz, wx * uy - wy * ux
+    gx = accel_mps2 + cx - fx
+    gy = speed_mps * wz + cy - fy
+    gz = -speed_mps * wy + cz - fz
     return math.atan2(gy, gz), math.atan2(-gx, math.hypot(gy, gz))
 
 
@@ -517,9 +532,6 @@ class Initialiser:
         m = self._motion
         assert m is not None
         prior = self.prior
-        fx, fy, fz, _wx, wy, wz = m.imu.mean()
-        speed, accel, accel_std = m.speed_fit()
-        roll, pitch = level(fx, fy, fz, wy, wz, speed, accel)
         lat0, lon0, h0 = self.position
         heading0 = self.heading_rad
         gyro_bias = [0.0, 0.0, 0.0]
@@ -539,6 +551,18 @@ class Initialiser:
                 kvh_bias, scale = s.kvh_bias_rad_s, s.odometer_scale
                 age = prior.elapsed_s
                 way_info = "restored-moving"
+        fx, fy, fz, wx, wy, wz = m.imu.mean()
+        speed, accel, accel_std = m.speed_fit()
+        lever = lever_m(cfg.vehicle)
+        roll, pitch = level(fx, fy, fz, wx, wy, wz, speed, accel, lever)
+        # That is the attitude of the window's middle (its mean); the start is at its end,
+        # half a window later at the mean rates (Euler rates from body rates: on a grade in a
+        # curve the yaw rate turns roll and pitch, 0.04 deg over a 0.35 s half window at 15 m/s
+        # on 150 m with half a degree of bank).
+        half = 0.5 * (t - m.t0)
+        sr, cr = math.sin(roll), math.cos(roll)
+        roll += (wx + (wy * sr + wz * cr) * math.tan(pitch)) * half
+        pitch += (wy * cr - wz * sr) * half
         # Where it went since the start pose's moment, turned by the start heading, at the
         # levelled pitch.
         dr = self._dr
@@ -556,8 +580,23 @@ class Initialiser:
         yaw = heading0 + dr.turned_rad
         q = euler_quat(roll, pitch, yaw)
         c = quat_to_dcm(*q)
+        # The dead reckoning follows the road contact under the rear axle; the start pose is
+        # the IMU's, ``lever`` from it: the lever turned with the truck over the window (in a
+        # curve, ω_z · window · 1.2 m across the track).
+        c0 = quat_to_dcm(*euler_quat(roll, pitch, heading0))
+        rx, ry, rz = lever
+        dn = (c[0] - c0[0]) * rx + (c[1] - c0[1]) * ry + (c[2] - c0[2]) * rz
+        de = (c[3] - c0[3]) * rx + (c[4] - c0[4]) * ry + (c[5] - c0[5]) * rz
+        dd = (c[6] - c0[6]) * rx + (c[7] - c0[7]) * ry + (c[8] - c0[8]) * rz
+        lat += dn / (rm + h0)
+        lon += de / ((rn + h0) * math.cos(lat0))
+        h -= dd
         v = speed * (1.0 + scale)
-        vel = (c[0] * v, c[3] * v, c[6] * v)
+        # The IMU's velocity: the axle's along x and the body's rotation about the road
+        # contact (in a curve, ω_z · 1.2 m sideways), as the wheel aiding models it.
+        bx, by, bz = imu_velocity(v, wx, wy, wz, rx, ry, rz)
+        vel = (c[0] * bx + c[1] * by + c[2] * bz, c[3] * bx + c[4] * by + c[5] * bz,
+               c[6] * bx + c[7] * by + c[8] * bz)
         nav = Strapdown(q, vel, lat, lon, h)
         # Tilt: the accelerometer bias, the fitted acceleration, the window's vibration.
         f_std = max(m.imu.solve(lat, yaw).accel_std_mps2, 1e-3) / math.sqrt(m.imu.samples)

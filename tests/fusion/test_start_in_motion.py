@@ -1,0 +1,71 @@
+"""The in-motion start (fusion.start): the first state of a truck already driving in a curve.
+
+On error-free sensors the start state must be the truth at the start time to what the window's
+averaging leaves: the IMU sits a lever arm ahead of and above the rear axle the wheels measure,
+so in a curve its velocity is not the axle's (``ω × r``), its specific force holds a
+centripetal term of its own (``ω × (ω × r)``), and its path is not the axle's.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fusion.pipeline import Pipeline, PipelineConfig
+from fusion.sim import SensorErrors, simulate
+
+
+@pytest.fixture(scope="module")
+def started() -> tuple[object, np.ndarray, object]:
+    """The filter's state the moment an in-motion start of ``moving-start`` (15 m/s in a
+    150 m curve) made it, on error-free sensors, and the truth then."""
+    sim = simulate("moving-start", 0, SensorErrors.none())
+    ds = sim.dataset
+    assert ds.truth is not None
+    pipe = Pipeline(PipelineConfig.from_meta(ds.meta, "extended", mcra=False))
+    events = sorted([(t, 0, i) for i, t in enumerate(ds.yaw_gyro[:, 0])]
+                    + [(t, 1, i) for i, t in enumerate(ds.wheels[:, 0])])
+    a = 0
+    for row in ds.imu:
+        while a < len(events) and events[a][0] <= row[0]:
+            _, kind, j = events[a]
+            if kind:
+                pipe.wheels(*ds.wheels[j, :3], True)
+            else:
+                pipe.yaw_gyro(*ds.yaw_gyro[j, :2], True)
+            a += 1
+        pipe.imu(*row[:7])
+        if pipe.filter is not None:
+            break
+    f = pipe.filter
+    assert f is not None and pipe.start_info.way == "in-motion"
+    k = int(np.argmin(np.abs(ds.truth[:, 0] - f.tj)))
+    assert abs(ds.truth[k, 0] - f.tj) < 1e-6
+    return f, ds.truth[k], pipe.frame
+
+
+def test_in_motion_start_levels_with_the_imus_own_centripetal_acceleration(started) -> None:
+    f, truth, _ = started
+    roll, pitch, _ = f.nav.euler()
+    # 15 m/s on 150 m: ω_z = 0.1 rad/s, and 1.2 m ahead of the axle ω_z² · 1.2 m = 0.012 m/s²
+    # along x, 1.2 mrad of pitch if taken for gravity.
+    assert math.degrees(pitch) - truth[8] == pytest.approx(0.0, abs=0.02)
+    assert math.degrees(roll) - truth[7] == pytest.approx(0.0, abs=0.02)
+
+
+def test_in_motion_start_velocity_is_the_imus_not_the_axles(started) -> None:
+    f, truth, _ = started
+    # Sideways, the IMU 1.2 m ahead of the axle moves at ω_z · 1.2 m = 0.12 m/s.
+    dv = np.array([f.nav.vn, f.nav.ve, f.nav.vd]) - truth[4:7]
+    assert np.hypot(dv[0], dv[1]) < 0.02
+
+
+def test_in_motion_start_position_is_the_imus_not_the_axles(started) -> None:
+    f, truth, frame = started
+    n, e, _ = frame.ned(f.nav.lat, f.nav.lon, f.nav.h)
+    # The heading turned by ω_z · window while the data began: the IMU's offset from the axle
+    # turned with it (1.2 m · 0.07 rad, 8 cm across the track).
+    assert math.hypot(n - truth[1], e - truth[2]) < 0.02
+
