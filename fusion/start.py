@@ -551,10 +551,14 @@ class Initialiser:
                 kvh_bias, scale = s.kvh_bias_rad_s, s.odometer_scale
                 age = prior.elapsed_s
                 way_info = "restored-moving"
+        # Levelled with what is known of the biases and the scale (a restored state's).
         fx, fy, fz, wx, wy, wz = m.imu.mean()
+        fx, fy, fz = fx - accel_bias[0], fy - accel_bias[1], fz - accel_bias[2]
+        wx, wy, wz = wx - gyro_bias[0], wy - gyro_bias[1], wz - gyro_bias[2]
         speed, accel, accel_std = m.speed_fit()
         lever = lever_m(cfg.vehicle)
-        roll, pitch = level(fx, fy, fz, wx, wy, wz, speed, accel, lever)
+        roll, pitch = level(fx, fy, fz, wx, wy, wz, speed * (1.0 + scale),
+                            accel * (1.0 + scale), lever)
         # That is the attitude of the window's middle (its mean); the start is at its end,
         # half a window later at the mean rates (Euler rates from body rates: on a grade in a
         # curve the yaw rate turns roll and pitch, 0.04 deg over a 0.35 s half window at 15 m/s

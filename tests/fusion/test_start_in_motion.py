@@ -69,3 +69,27 @@ def test_in_motion_start_position_is_the_imus_not_the_axles(started) -> None:
     # turned with it (1.2 m · 0.07 rad, 8 cm across the track).
     assert math.hypot(n - truth[1], e - truth[2]) < 0.02
 
+
+def test_a_restart_while_driving_levels_with_the_saved_biases() -> None:
+    """A restored-moving start knows the accelerometer biases its saved state estimated: the
+    levelling must take them out (uncorrected, a bias b tilts the start by b / g)."""
+    from dataclasses import replace
+
+    from fusion.sim_restart import replay_with_restart
+
+    # The realistic sensors with a 0.03 m/s² (datasheet) accelerometer bias: seed 1 draws
+    # -0.067 m/s² along x and 0.031 across, 0.39 and 0.18 deg of tilt if left in (the window's
+    # speed fit alone leaves about 0.1 deg of pitch).
+    errors = replace(SensorErrors(), accel_bias_mps2=0.03)
+    sim = simulate("ntu-loop", 1, errors)
+    assert abs(sim.drawn.accel_bias_mps2[0]) > 0.05
+    cfg = PipelineConfig.from_meta(sim.dataset.meta, "extended", mcra=False)
+    poses, _, second = replay_with_restart(sim, cfg, 150.0, 3.0)
+    assert second.start_info.way == "restored-moving"
+    i = int(np.searchsorted(poses[:, 0], second.start_info.t))
+    truth = sim.dataset.truth
+    assert truth is not None
+    k = int(np.searchsorted(truth[:, 0], poses[i, 0]))
+    assert abs(truth[k, 0] - poses[i, 0]) < 1e-6
+    assert poses[i, 7] - truth[k, 7] == pytest.approx(0.0, abs=0.08)  # roll, deg
+    assert poses[i, 8] - truth[k, 8] == pytest.approx(0.0, abs=0.08)  # pitch, deg
