@@ -15,18 +15,23 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+from dataclasses import replace
 
 import numpy as np
 
 from fusion.ekf import A0, BA0, BG0, P0, SC, V0
 from fusion.pipeline import Pipeline, PipelineConfig
-from fusion.sim import simulate
+from fusion.sim import SensorErrors, datasheet, simulate
 
 
 def trace(scenario: str, seed: int, every: float, mode: str = "extended",
-          config_edit=None) -> dict[str, np.ndarray]:
-    sim = simulate(scenario, seed)
+          config_edit=None, errors=None) -> dict[str, np.ndarray]:
+    """``errors``: the simulator's error models (default: the realistic ones); the filter is
+    told the default datasheet whatever they are, so one source can be switched off (each has
+    its own seed stream: the others' draws stay) to see its share."""
+    sim = simulate(scenario, seed, errors)
     ds = sim.dataset
+    ds = replace(ds, meta=replace(ds.meta, sensors=datasheet(SensorErrors())))
     cfg = PipelineConfig.from_meta(ds.meta, mode)
     if config_edit is not None:
         cfg = config_edit(cfg)
@@ -98,9 +103,18 @@ def main() -> int:
     parser.add_argument("--scenario", default="moving-start")
     parser.add_argument("--every", type=float, default=5.0)
     parser.add_argument("--mode", default="extended")
+    parser.add_argument("--without", default="", metavar="LIST",
+                        help="simulator error sources off, comma-separated: vibration, "
+                             "kvh-bias, tyre, accel-bias, gyro-bias")
     args = parser.parse_args()
     logging.getLogger("fusion").setLevel(logging.ERROR)
-    tr = trace(args.scenario, args.seed, args.every, args.mode)
+    errors = SensorErrors()
+    off = {"kvh-bias": {"yaw_gyro_bias_deg_h": 0.0}, "tyre": {"wheel_radius_rel_std": 0.0},
+           "accel-bias": {"accel_bias_mps2": 0.0}, "gyro-bias": {"gyro_bias_deg_h": 0.0}}
+    for name in filter(None, args.without.split(",")):
+        errors = (errors.without_vibration() if name == "vibration"
+                  else replace(errors, **off[name]))  # type: ignore[arg-type]
+    tr = trace(args.scenario, args.seed, args.every, args.mode, errors=errors)
     shown = ("t", "v", "along", "cross", "sig_h", "dv_al", "dpsi_deg", "sig_psi", "droll",
              "dpitch", "dscale", "sig_sc", "dbax", "dbay", "sig_ba", "dbgz_dh", "sig_bgz")
     print(f"{args.scenario} seed {args.seed}: true scale {tr['true_scale'][0]:+.5f}")
