@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import sys
 from pathlib import Path
@@ -79,6 +80,9 @@ def run(args: argparse.Namespace) -> int:
         return EX_DATAERR
     events = len(dataset.imu) + len(dataset.wheels) + len(dataset.yaw_gyro)
     progress = Progress(f"replay {args.mode}", float(events), enabled=not args.quiet)
+    # What start-up and reading made lives to the end: frozen, the collector's full passes
+    # (a few during a replay, set off by the pipeline's short-lived objects) skip it.
+    gc.freeze()
     try:
         poses, pipe = replay(dataset, config, progress.update)
     except ValueError as exc:
