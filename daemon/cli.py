@@ -24,7 +24,6 @@ import argparse
 import importlib
 import logging
 import os
-import pkgutil
 import sys
 from collections.abc import Sequence
 from types import ModuleType
@@ -48,8 +47,10 @@ class Parser(argparse.ArgumentParser):
 
 
 def _command_names() -> list[str]:
-    found = pkgutil.iter_modules(commands.__path__)
-    return sorted(m.name for m in found if not m.name.startswith("_"))
+    """The modules in daemon/commands, by listing the directory (pkgutil.iter_modules imports
+    inspect, 4 ms of every command's start-up)."""
+    return sorted({name[:-3] for directory in commands.__path__ for name in os.listdir(directory)
+                   if name.endswith(".py") and not name.startswith("_")})
 
 
 def _command_modules(only: str | None = None) -> list[ModuleType]:

@@ -236,8 +236,12 @@ def write_csv(path: Path, columns: tuple[str, ...], data: FloatArray) -> None:
     import pyarrow as pa
     import pyarrow.csv as pa_csv
 
-    table = pa.table({str(i): np.ascontiguousarray(data[:, i], dtype=np.float64)
-                      for i in range(len(columns))})
+    # Each column's doubles handed over as a buffer (pa.array would import numpy.ma, 9 ms).
+    n = data.shape[0]
+    table = pa.Table.from_arrays(
+        [pa.Array.from_buffers(pa.float64(), n, [None, pa.py_buffer(
+            np.ascontiguousarray(data[:, i], dtype=np.float64))]) for i in range(len(columns))],
+        names=[str(i) for i in range(len(columns))])
     with path.open("wb") as f:
         f.write((",".join(columns) + "\n").encode())
         pa_csv.write_csv(table, f, write_options=pa_csv.WriteOptions(include_header=False,
