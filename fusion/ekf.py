@@ -204,6 +204,20 @@ def inverse(S: FloatArray) -> FloatArray | None:
         return None
 
 
+def _f_entries(extended: bool) -> list[tuple[int, int]]:
+    """The (row, column) of F's state-dependent entries, in the order :meth:`ErrorStateEkf.model`
+    writes their values."""
+    at = [(V0, A0 + 1), (V0, A0 + 2), (V0 + 1, A0), (V0 + 1, A0 + 2), (V0 + 2, A0),
+          (V0 + 2, A0 + 1)]
+    if extended:
+        at += [(V0, V0 + 1), (V0, V0 + 2), (V0 + 1, V0), (V0 + 1, V0 + 2), (V0 + 2, V0),
+               (V0 + 2, V0 + 1), (V0 + 2, P0 + 2), (A0, A0 + 1), (A0, A0 + 2), (A0 + 1, A0),
+               (A0 + 1, A0 + 2), (A0 + 2, A0), (A0 + 2, A0 + 1)]
+        at += [(V0 + i, BA0 + j) for i in range(3) for j in range(3)]
+        at += [(A0 + i, BG0 + j) for i in range(3) for j in range(3)]
+    return at
+
+
 @dataclass(slots=True)
 class Fused:
     """One source's test against the filter: innovation, its covariance's diagonal, NIS."""
@@ -223,7 +237,7 @@ class ErrorStateEkf:
     generalised-ufunc set-up, which at 18 x 18 and smaller costs as much as the product.
     """
 
-    __slots__ = ("F", "I", "P", "Q", "n", "params", "x")
+    __slots__ = ("F", "I", "P", "Q", "_F_at", "n", "params", "x")
 
     def __init__(self, params: FilterParams, tilt_std: float, gyro_bias_std: float,
                  velocity_std: float | None = None, heading_std: float | None = None,
@@ -232,6 +246,12 @@ class ErrorStateEkf:
         n = self.n = params.states
         self.I = np.eye(n)
         self.F = np.zeros((n, n))
+        F = self.F
+        F[P0, V0] = F[P0 + 1, V0 + 1] = F[P0 + 2, V0 + 2] = 1.0  # the constant entries
+        if params.extended:
+            F[EK, BK] = -1.0
+        self._F_at = np.array([r * n + col for r, col in _f_entries(params.extended)],
+                              dtype=np.intp)
         self.x = np.zeros(n)
         p0 = np.zeros(n)
         p0[P0:P0 + 3] = (params.init_position_std if position_std is None else position_std) ** 2
@@ -283,29 +303,21 @@ class ErrorStateEkf:
     def model(self, fn: float, fe: float, fd: float, c: tuple[float, ...],
               w_ie: tuple[float, float, float], w_in: tuple[float, float, float],
               gravity_gradient: float) -> None:
-        """The error dynamics F at this state (also what :meth:`horizon` carries P with)."""
-        F = self.F
-        F[P0, V0] = F[P0 + 1, V0 + 1] = F[P0 + 2, V0 + 2] = 1.0
+        """The error dynamics F at this state (also what :meth:`horizon` carries P with): the
+        entries that depend on it, written in one call at the flat indices ``_F_AT`` gives
+        (the constant ones are set once, in ``__init__``)."""
         # δv̇ = [f×] φ  (A_n × δΨ of eq. 15)
-        F[V0, A0 + 1], F[V0, A0 + 2] = -fd, fe
-        F[V0 + 1, A0], F[V0 + 1, A0 + 2] = fd, -fn
-        F[V0 + 2, A0], F[V0 + 2, A0 + 1] = -fe, fn
+        values = [-fd, fe, fd, -fn, -fe, fn]
         if self.params.extended:
             wn, we, wd = w_ie
-            # -2[ω_ie×] δv and the vertical gravity gradient
-            F[V0, V0 + 1], F[V0, V0 + 2] = 2.0 * wd, -2.0 * we
-            F[V0 + 1, V0], F[V0 + 1, V0 + 2] = -2.0 * wd, 2.0 * wn
-            F[V0 + 2, V0], F[V0 + 2, V0 + 1] = 2.0 * we, -2.0 * wn
-            F[V0 + 2, P0 + 2] = gravity_gradient
-            # -[ω_in×] φ
             an, ae, ad = w_in
-            F[A0, A0 + 1], F[A0, A0 + 2] = ad, -ae
-            F[A0 + 1, A0], F[A0 + 1, A0 + 2] = -ad, an
-            F[A0 + 2, A0], F[A0 + 2, A0 + 1] = ae, -an
-            cm = np.asarray(c).reshape(3, 3)
-            F[V0:V0 + 3, BA0:BA0 + 3] = -cm
-            F[A0:A0 + 3, BG0:BG0 + 3] = cm
-            F[EK, BK] = -1.0
+            # -2[ω_ie×] δv, the vertical gravity gradient, -[ω_in×] φ, the bias couplings
+            # -C (velocity, accelerometer) and C (attitude, gyro).
+            values += [2.0 * wd, -2.0 * we, -2.0 * wd, 2.0 * wn, 2.0 * we, -2.0 * wn,
+                       gravity_gradient, ad, -ae, -ad, an, ae, -an]
+            values += [-x for x in c]
+            values += c
+        np.put(self.F, self._F_at, values)
 
     def fuse(self, z: FloatArray, H: FloatArray, R: FloatArray, gate: float) -> Fused:
         """Test one source's ``z = H x + ν`` (ν ~ N(0, R)) against the error estimate so far

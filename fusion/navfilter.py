@@ -88,8 +88,9 @@ class NavFilter:
         # Covariance propagation: specific-force sum and time since the last propagation.
         self._cov_n = 0
         self._cov_dt = 0.0
-        self._cov_f = [0.0, 0.0, 0.0]
-        self._gyro_sum = [0.0, 0.0, 0.0, 0.0]  # Σ corrected gyro (3), steps
+        # Sums in float attributes, not lists: compiled, a list's += boxes each float.
+        self._cf_n = self._cf_e = self._cf_d = 0.0
+        self._gs_x = self._gs_y = self._gs_z = self._gs_n = 0.0  # Σ corrected gyro, steps
         self._update_period = 1.0 / config.update_rate_hz
         self._next_update = t + self._update_period
         self.distance_m = 0.0  # driven since the start (the paper mode's position budget)
@@ -130,17 +131,15 @@ class NavFilter:
         self._rates_seen += 1
         self.j, self.tj = k, t
         self.distance_m += math.sqrt(nav.vn * nav.vn + nav.ve * nav.ve) * dt
-        cf = self._cov_f
-        cf[0] += nav.fn * dt
-        cf[1] += nav.fe * dt
-        cf[2] += nav.fd * dt
+        self._cf_n += nav.fn * dt
+        self._cf_e += nav.fe * dt
+        self._cf_d += nav.fd * dt
         self._cov_dt += dt
         self._cov_n += 1
-        gs = self._gyro_sum
-        gs[0] += wx
-        gs[1] += wy
-        gs[2] += wz
-        gs[3] += 1.0
+        self._gs_x += wx
+        self._gs_y += wy
+        self._gs_z += wz
+        self._gs_n += 1.0
         if self._cov_n >= self.config.cov_every:
             self.propagate()
 
@@ -153,12 +152,12 @@ class NavFilter:
         T = self._cov_dt
         if T <= 0.0:
             return
-        cf = self._cov_f
         wn, wd = earth_rate(math.sin(nav.lat), math.cos(nav.lat))
         gg = 2.0 * nav.g / (A_M + nav.h) if self.extended else 0.0
-        self.ekf.propagate(T, cf[0] / T, cf[1] / T, cf[2] / T, nav.dcm(), (wn, 0.0, wd),
-                           nav.nav_rate(), gg, None if self.extended else self._paper_budget())
-        cf[0] = cf[1] = cf[2] = 0.0
+        self.ekf.propagate(T, self._cf_n / T, self._cf_e / T, self._cf_d / T, nav.dcm(),
+                           (wn, 0.0, wd), nav.nav_rate(), gg,
+                           None if self.extended else self._paper_budget())
+        self._cf_n = self._cf_e = self._cf_d = 0.0
         self._cov_dt = 0.0
         self._cov_n = 0
         self.cov_changed = True
@@ -247,7 +246,8 @@ class NavFilter:
         if stationary:
             cm = np.array(c).reshape(3, 3)
             z, h, r = aid_zupt.measurement(vn, ve, vd, cm, math.sin(nav.lat), math.cos(nav.lat),
-                                           self._gyro_sum, self.kvh.rate_sum,
+                                           [self._gs_x, self._gs_y, self._gs_z, self._gs_n],
+                                           self.kvh.rate_sum,
                                            self.kvh.samples, fp, states)
             tests.append(("zupt", z, h, r, 0))
             self.counters.zupts += 1
@@ -313,8 +313,7 @@ class NavFilter:
 
     def _reset_window(self) -> None:
         self.wheels.reset()
-        gs = self._gyro_sum
-        gs[0] = gs[1] = gs[2] = gs[3] = 0.0
+        self._gs_x = self._gs_y = self._gs_z = self._gs_n = 0.0
         self.kvh.reset_window()
 
     # ---- recovery -----------------------------------------------------------------------------
