@@ -56,15 +56,21 @@ def body_velocity(left_rad_s: float, right_rad_s: float, geo: VehicleGeometry, e
 def _rows(c: Dcm, vn: float, ve: float, vd: float, axes: tuple[int, ...], states: int,
           extended: bool) -> FloatArray:
     """H rows of the body-frame velocity components ``axes``: Cᵀ on δV and, in the extended
-    mode, -Cᵀ [v×] on φ."""
+    mode, -Cᵀ [v×] on φ. The values in scalars, written with one np.put (item by item, or a
+    3 x 3 product, cost several times the arithmetic)."""
     h = np.zeros((len(axes), states))
-    # Cᵀ's rows ``axes`` (C's columns) item by item: a fancy index costs more than all of them.
-    ct = h[:, V0:V0 + 3]
+    values: list[float] = []
+    at: list[int] = []
     for row, a in enumerate(axes):
-        ct[row, 0], ct[row, 1], ct[row, 2] = c[a], c[3 + a], c[6 + a]
-    if extended:
-        vx = np.array([[0.0, -vd, ve], [vd, 0.0, -vn], [-ve, vn, 0.0]])
-        h[:, A0:A0 + 3] = np.dot(-ct, vx)  # np.dot, as fusion.ekf's products
+        c0, c1, c2 = c[a], c[3 + a], c[6 + a]  # row ``a`` of Cᵀ
+        values += (c0, c1, c2)
+        base = row * states
+        at += (base + V0, base + V0 + 1, base + V0 + 2)
+        if extended:
+            # -(Cᵀ row) [v×], [v×] = [[0, -vd, ve], [vd, 0, -vn], [-ve, vn, 0]]
+            values += (c2 * ve - c1 * vd, c0 * vd - c2 * vn, c1 * vn - c0 * ve)
+            at += (base + A0, base + A0 + 1, base + A0 + 2)
+    np.put(h, at, values)
     return h
 
 
