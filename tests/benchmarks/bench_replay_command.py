@@ -20,6 +20,7 @@ between minutes, the ratio of neighbouring runs much less.
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import statistics
 import subprocess
@@ -98,6 +99,9 @@ def main() -> None:
             parts["write"].append(c3 - c2)
     print(f"ntu-loop seed 0, {span:.1f} s of data, mode {args.mode}, poses.csv at "
           f"{args.pose_rate_hz:g} Hz; median of {args.runs} runs (CPU s unless wall)")
+    if os.environ.get("PYTHONDONTWRITEBYTECODE"):
+        print("PYTHONDONTWRITEBYTECODE is set: start-up compiles the project's uncompiled "
+              "modules from source every run (an editable install caches no bytecode then)")
     for name, values in parts.items():
         med = statistics.median(values)
         print(f"{name:<14} {med:7.3f} s  {span / med:7.1f}x real time")
