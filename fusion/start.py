@@ -282,9 +282,10 @@ def level(fx: float, fy: float, fz: float, wx: float, wy: float, wz: float, spee
     centripetal term ``ω × (ω × r)`` (in a 150 m curve at 15 m/s, 1.2 m ahead of the axle:
     0.012 m/s² along x, more than a tactical accelerometer's bias, 1.2 mrad of pitch if taken
     for gravity). The ``ω̇ × r`` term of a changing turn is left to the window's noise."""
-    # ω × r (the IMU's velocity about the road contact at zero speed), then ω × (ω × r)
-    ux, uy, uz = imu_velocity(0.0, wx, wy, wz, *lever)
-    cx, cy, cz = imu_velocity(0.0, wx, wy, wz, ux, uy, uz)
+    rx, ry, rz = lever
+    # ω × r, then ω × (ω × r)
+    ux, uy, uz = wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx
+    cx, cy, cz = wy * uz - wz * uy, wz * ux - wx * uz, wx * uy - wy * ux
     gx = accel_mps2 + cx - fx
     gy = speed_mps * wz + cy - fy
     gz = -speed_mps * wy + cz - fz
