@@ -16,7 +16,8 @@ from fusion.pipeline import Pipeline, PipelineConfig
 def pipeline_from_config(cfg: Config, time_scale: TimeScale | None = None,
                          prior: Prior | None = None) -> Pipeline:
     """``time_scale``: the bench's; host delays count that many times more device time, so the
-    reorder window grows with it (1 on a truck). ``prior``: a saved state to start from."""
+    reorder window and the KVH stamps' error grow with it (1 on a truck). ``prior``: a saved
+    state to start from."""
     pose = cfg.initial_pose
     pc = PipelineConfig(
         filter=FilterParams.from_specs(cfg.sensors, cfg.fusion.mode, cfg.vehicle,
@@ -34,4 +35,5 @@ def pipeline_from_config(cfg: Config, time_scale: TimeScale | None = None,
     )
     if time_scale is not None:
         pc.reorder_window_s = time_scale.device_duration(pc.reorder_window_s)
+        pc.yaw_time_std_s = time_scale.device_duration(pc.yaw_time_std_s)
     return Pipeline(pc, prior=prior)

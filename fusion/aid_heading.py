@@ -10,7 +10,17 @@ random walk and its datasheet bias), and that is its R.
 
 A KVH sample that disagrees with the IMU's z gyro over the same interval by more than their
 noise and biases allow is no measurement (a corrupted line that still parsed): it is rejected
-before it reaches the integral (:meth:`KvhHeading.plausible`).
+before it reaches the integral (:meth:`KvhHeading.plausible`), whose interval the IMU's rate
+then bridges.
+
+The KVH has no time stamp of its own: the host stamps its lines at receipt and the counter
+clock (``drivers/timing.py``) takes out what jitter it can, leaving an error of
+``yaw_time_std_s``. Over that much time the truck's yaw rate changes in a turn by more than
+both gyros' noise, so the plausibility test allows for the IMU's rate over the time the sample
+may belong to, and the heading's R for the yaw rate times the stamp error. The integral
+itself sums rate × stamp interval, so a stamp error that changes while the yaw rate changes
+leaves an angle error behind (Σ δ Δω): each 0.1 s change of the yaw rate grows the integrated
+heading's variance by (``time_std_s`` × the change)² (:meth:`take_timing_var`).
 
 Compiled with mypyc at install (``setup.py``): its classes cannot be subclassed or given new
 attributes from interpreted code, and replacing one of its functions at run time (a test's
@@ -29,6 +39,8 @@ from fusion.strapdown import Strapdown
 
 FloatArray = np.ndarray
 
+_BLOCK_S = 0.1  # the yaw-rate means whose changes meet the stamps' error
+
 
 class KvhHeading:
     """The heading integrated from the KVH, its bias estimate, and the window's rate sum."""
@@ -45,6 +57,11 @@ class KvhHeading:
     extra_drift: float
     _tol_params: FilterParams | None
     _tol_fixed: float
+    time_std_s: float
+    _block_sum: float
+    _block_dt: float
+    _block_mean: float
+    _timing_var: float
 
     def __init__(self) -> None:
         self.yaw_rad = self.t = self.rate = self.bias_rad_s = 0.0
@@ -57,6 +74,11 @@ class KvhHeading:
         # plausible()'s tolerance without the per-sample terms, and the parameters it is for.
         self._tol_params = None
         self._tol_fixed = 0.0
+        # The stamps' error (s) and what it left in the integral since the last take.
+        self.time_std_s = 0.0
+        self._block_sum = self._block_dt = 0.0
+        self._block_mean = math.nan
+        self._timing_var = 0.0
 
     def start(self, yaw_rad: float, t: float, var: float) -> None:
         """Anchor the integral at ``yaw_rad`` (known to ``var``) at ``t``."""
@@ -70,7 +92,8 @@ class KvhHeading:
                   ) -> bool:
         """Whether a KVH rate can be the same rotation the IMU's z gyro measured over its
         interval (``imu_rate_z``, bias-corrected; ``imu_spread``: how much the IMU's rate
-        changed over it). The tolerance: six sigma of both gyros' white noise over one KVH
+        changed over the time the sample may belong to, its stamp error included). The
+        tolerance: six sigma of both gyros' white noise over one KVH
         interval, both biases at their datasheet figures, the rate change, and 1 % of the rate
         for their scale factors."""
         if fp is not self._tol_params:  # the fixed part, once per set of parameters
@@ -81,9 +104,12 @@ class KvhHeading:
         tol = self._tol_fixed + imu_spread + 0.01 * abs(imu_rate_z)
         return abs(rate - self.bias_rad_s - imu_rate_z) <= tol
 
-    def add(self, t: float, rate: float, nav: Strapdown, wy: float) -> None:
+    def add(self, t: float, rate: float, nav: Strapdown, wy: float, counted: bool = True
+            ) -> None:
         """One KVH sample (the mean rate since the previous one, rate or incremental mode);
-        ``wy``: the corrected y gyro rate of the last filter step."""
+        ``wy``: the corrected y gyro rate of the last filter step. ``counted``: False for a
+        stand-in (the IMU's rate over a rejected sample's interval), which carries the
+        integral but is not the KVH's own reading for the standstill bias window."""
         roll, pitch = nav.roll_pitch()
         c = nav.dcm()
         win = nav.nav_rate()
@@ -91,12 +117,27 @@ class KvhHeading:
         ry = wy - (c[1] * win[0] + c[4] * win[1] + c[7] * win[2])
         rz = rate - self.bias_rad_s - (c[2] * win[0] + c[5] * win[1] + c[8] * win[2])
         yaw_rate = (math.sin(roll) * ry + math.cos(roll) * rz) / math.cos(pitch)
-        self.yaw_rad += yaw_rate * (t - self.t)
+        dt = t - self.t
+        self.yaw_rad += yaw_rate * dt
+        self._block_sum += yaw_rate * dt
+        self._block_dt += dt
+        if self._block_dt >= _BLOCK_S:
+            mean = self._block_sum / self._block_dt
+            if not math.isnan(self._block_mean):
+                self._timing_var += (self.time_std_s * (mean - self._block_mean)) ** 2
+            self._block_mean = mean
+            self._block_sum = self._block_dt = 0.0
         self.seen = True
         self.t = t
         self.rate = yaw_rate
-        self.rate_sum += rate - self.bias_rad_s
-        self.samples += 1.0
+        if counted:
+            self.rate_sum += rate - self.bias_rad_s
+            self.samples += 1.0
+
+    def take_timing_var(self) -> float:
+        """The integral's variance from the stamps' error since the last call (rad²)."""
+        v, self._timing_var = self._timing_var, 0.0
+        return v
 
     def reset_window(self) -> None:
         self.rate_sum = self.samples = 0.0
@@ -108,15 +149,17 @@ class KvhHeading:
         """The integrated heading carried to ``t`` at the last rate."""
         return self.yaw_rad + self.rate * (t - self.t)
 
-    def measurement(self, nav: Strapdown, t: float, fp: FilterParams, states: int
-                    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    def measurement(self, nav: Strapdown, t: float, fp: FilterParams, states: int,
+                    time_std_s: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(z, H, R) at the INS state's time ``t``: INS yaw minus the KVH heading carried
-        to ``t`` (eq. 28), H on the heading error (-φ_D, and the tilt's share of it)."""
+        to ``t`` (eq. 28), H on the heading error (-φ_D, and the tilt's share of it).
+        ``time_std_s``: the KVH stamps' error, which puts its heading that far from ``t``."""
         _roll, pitch, yaw = nav.euler()
         z = np.array([math.remainder(yaw - self.heading_at(t), 2.0 * math.pi)])
         h = np.zeros((1, states))
-        # One KVH interval of its white noise: the interpolation to t.
-        r = fp.kvh_arw ** 2 / fp.kvh_rate_hz
+        # One KVH interval of its white noise (the interpolation to t), and the heading the
+        # truck turns through in the stamps' error.
+        r = fp.kvh_arw ** 2 / fp.kvh_rate_hz + (self.rate * time_std_s) ** 2
         if fp.extended:
             tp = math.tan(pitch)
             h[0, A0] = -tp * math.cos(yaw)

@@ -9,6 +9,12 @@ noise over the window and the bias uncertainty at the reference, grown by the da
 since. A difference beyond five sigma is a step of ``difference / window`` in one of them: the
 filter cannot tell which, so it makes its heading and both biases that much less certain.
 
+The KVH's stamps are off by up to a few ``time_std_s`` (it has no counter): a sample then
+pairs with the IMU's rate a little earlier or later, and over the window the two integrals
+differ by up to the yaw rate's total variation over it times that offset (a turn makes that
+far larger than the noise). The threshold allows for it, the variation taken over 0.1 s means
+so that the gyro's noise does not add up in it.
+
 Compiled with mypyc at install (``setup.py``): its classes cannot be subclassed or given new
 attributes from interpreted code, and replacing one of its functions at run time (a test's
 monkeypatch) does not change the compiled modules that call it. Edited, it runs interpreted
@@ -22,12 +28,19 @@ from collections import deque
 
 from fusion.ekf import FilterParams
 
+_BLOCK_S = 0.1  # the rate means whose changes make the total variation
+
 
 class YawGyroMonitor:
-    def __init__(self, fp: FilterParams, window_s: float = 10.0) -> None:
+    def __init__(self, fp: FilterParams, time_std_s: float, window_s: float = 10.0) -> None:
         self.fp = fp
         self.window_s = window_s
-        self._samples: deque[tuple[float, float]] = deque()  # (t, rate difference × dt)
+        self.time_std_s = time_std_s
+        # (t, rate difference × dt, the yaw rate's total variation up to t)
+        self._samples: deque[tuple[float, float, float]] = deque()
+        self._variation = 0.0  # Σ |change| of the IMU's 0.1 s mean z rates
+        self._block_sum = self._block_dt = 0.0
+        self._block_mean = math.nan
         self._sum = 0.0
         self._last_t = math.nan
         self._ref_bg = 0.0
@@ -50,8 +63,17 @@ class YawGyroMonitor:
     def add(self, t: float, kvh_rate: float, imu_rate_z: float) -> None:
         """One KVH sample and the IMU's raw z rate over the same interval."""
         if not math.isnan(self._last_t):
-            d = ((kvh_rate - self._ref_bk) - (imu_rate_z - self._ref_bg)) * (t - self._last_t)
-            self._samples.append((t, d))
+            dt = t - self._last_t
+            d = ((kvh_rate - self._ref_bk) - (imu_rate_z - self._ref_bg)) * dt
+            self._block_sum += imu_rate_z * dt
+            self._block_dt += dt
+            if self._block_dt >= _BLOCK_S:
+                mean = self._block_sum / self._block_dt
+                if not math.isnan(self._block_mean):
+                    self._variation += abs(mean - self._block_mean)
+                self._block_mean = mean
+                self._block_sum = self._block_dt = 0.0
+            self._samples.append((t, d, self._variation))
             self._sum += d
             while self._samples and self._samples[0][0] <= t - self.window_s:
                 self._sum -= self._samples.popleft()[1]
@@ -71,6 +93,8 @@ class YawGyroMonitor:
         # The datasheets' white noise (vibration is zero-mean and the window averages it).
         sigma = math.sqrt((fp.kvh_arw ** 2 + fp.gyro_arw ** 2) * w
                           + (self._ref_var + drift) * w * w)
-        if abs(self._sum) <= 5.0 * sigma:
+        # A stamp error of three sigma, over the yaw rate's variation in the window.
+        timing = (self._samples[-1][2] - self._samples[0][2]) * 3.0 * self.time_std_s
+        if abs(self._sum) <= 5.0 * sigma + timing:
             return None
         return self._sum / w

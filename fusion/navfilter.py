@@ -69,6 +69,7 @@ class NavFilter:
         self.scale = scale
         self.kvh = KvhHeading()
         self.kvh.bias_rad_s = kvh_bias_rad_s
+        self.kvh.time_std_s = config.yaw_time_std_s
         self.kvh.start(kvh_heading_rad, t, float(ekf.P[A0 + 2, A0 + 2]))
         self.wheels = WheelWindow()
         self.sources = {name: AidSource(name) for name in SOURCES}
@@ -83,7 +84,13 @@ class NavFilter:
         self._wz_prev = 0.0
         self._gz_raw = self._gz_raw_prev = 0.0
         self._rates_seen = 0
-        self.gyro_monitor = YawGyroMonitor(self.fp)
+        # The corrected z rates over the last three sigma of the KVH stamps' error (a ring):
+        # a KVH sample may belong anywhere in that time.
+        span = 3.0 * config.yaw_time_std_s * config.imu_rate_hz
+        self._wz_ring = [0.0] * max(2, int(math.ceil(span)) + 1)
+        self._ring_i = 0
+        self._kvh_good_t = t  # the last KVH sample that was plausible
+        self.gyro_monitor = YawGyroMonitor(self.fp, config.yaw_time_std_s)
         self._monitor_reference(t)
         # Covariance propagation: specific-force sum and time since the last propagation.
         self._cov_n = 0
@@ -128,6 +135,9 @@ class NavFilter:
         self._wz_prev = self.wb[2]
         self._gz_raw_prev, self._gz_raw = self._gz_raw, gz
         self.wb = (wx, wy, wz)
+        ring = self._wz_ring
+        ring[self._ring_i] = wz
+        self._ring_i = (self._ring_i + 1) % len(ring)
         self._rates_seen += 1
         self.j, self.tj = k, t
         self.distance_m += math.sqrt(nav.vn * nav.vn + nav.ve * nav.ve) * dt
@@ -200,15 +210,43 @@ class NavFilter:
 
     # ---- aiding samples ---------------------------------------------------------------------
     def yaw_sample(self, t: float, rate: float) -> None:
+        kvh = self.kvh
+        if kvh.seen and t - kvh.t > self.config.yaw_stale_s:
+            # Back after a silence or a run of implausible samples: what it turned meanwhile
+            # is unknown, so its integral starts again from the filter's heading.
+            self._reanchor_kvh()
+            log.info("KVH usable again after %.2f s: its heading re-anchored to the filter's",
+                     t - kvh.t)
         if self._rates_seen >= 2:
             # The IMU's z rate over the KVH's interval: the two filter steps it spans.
             wz = self.wb[2]
             imu = 0.5 * (wz + self._wz_prev)
-            if not self.kvh.plausible(rate, imu, abs(wz - self._wz_prev), self.fp):
+            ring = self._wz_ring
+            if not kvh.plausible(rate, imu, max(ring) - min(ring), self.fp):
                 self.counters.yaw_implausible += 1
+                if t - self._kvh_good_t <= self.config.yaw_stale_s:
+                    # The IMU's rate stands in for the interval, so the integral carries on
+                    # (the next sample's rate over a hole would turn it by a wrong angle);
+                    # for longer than the staleness limit the KVH is no reference at all.
+                    kvh.add(t, imu + kvh.bias_rad_s, self.nav, self.wb[1], False)
                 return
             self.gyro_monitor.add(t, rate, 0.5 * (self._gz_raw + self._gz_raw_prev))
-        self.kvh.add(t, rate, self.nav, self.wb[1])
+        self._kvh_good_t = t
+        kvh.add(t, rate, self.nav, self.wb[1])
+
+    def _reanchor_kvh(self) -> None:
+        """The KVH's integral from the filter's heading, so its error state is the heading
+        error's negative (the innovation is INS minus KVH): the whole row of it, so that the
+        covariance stays positive semi-definite (the cross term with the heading set alone,
+        the others zeroed, made it indefinite)."""
+        self.kvh.start(self.nav.euler()[2], self.tj, self._heading_var())
+        if self.extended:
+            P = self.ekf.P
+            row = -P[A0 + 2, :]
+            P[EK, :] = row
+            P[:, EK] = row
+            P[EK, EK] = P[A0 + 2, A0 + 2]
+        self.cov_changed = True
 
     def wheel_sample(self, t: float, left: float, right: float) -> None:
         nav = self.nav
@@ -259,8 +297,14 @@ class NavFilter:
             z, h, r = nhc_measurement(c, vn, ve, vd, self.wb, cfg.vehicle, fp, states,
                                       sideways=win.n == 0)
             tests.append(("nhc", z, h, r, 0))
+        timing_var = self.kvh.take_timing_var()
+        if timing_var > 0.0:  # the stamps' error in the integral since the last update
+            if self.extended:
+                ekf.inflate(EK, timing_var)
+            else:
+                self.kvh.anchor_var += timing_var
         if self.kvh.fresh(self.tj, cfg.yaw_stale_s):
-            z, h, r = self.kvh.measurement(nav, self.tj, fp, states)
+            z, h, r = self.kvh.measurement(nav, self.tj, fp, states, cfg.yaw_time_std_s)
             tests.append(("heading", z, h, r, 0))
         accepted = False
         for name, z, h, r, _ in tests:
@@ -370,15 +414,15 @@ class NavFilter:
         seen = self._rejected[name]
         if name == "heading" and seen:
             # The innovations' drift is the KVH's bias change: INS yaw - KVH yaw grows when the
-            # KVH turns slower than the truck.
-            drift = _slope(seen)
+            # KVH turns slower than the truck. A robust slope (a step in the innovations is
+            # no drift), and no more than the bias disagreement the plausibility test allows
+            # for: a larger KVH bias would make every later sample implausible.
+            bound = 3.0 * (fp.kvh_bias + fp.gyro_bias)
+            drift = min(max(_robust_slope(seen), -bound), bound)
             self.kvh.bias_rad_s -= drift
-            self.kvh.start(self.nav.euler()[2], self.tj, self._heading_var())
+            self._reanchor_kvh()
             if self.extended:
                 ekf.decouple(BK, drift * drift + fp.kvh_bias ** 2)
-                var = self._heading_var()
-                ekf.decouple(EK, var)
-                ekf.P[EK, A0 + 2] = ekf.P[A0 + 2, EK] = -var
         elif name == "wheels" and seen:
             # The wheels are the only thing that measures the speed: after seconds of
             # disagreement the INS is the likelier one to be wrong (a slip or a skid lasts less).
@@ -505,6 +549,7 @@ class NavFilter:
         for kind, t, a, b in events:
             if kind == YAW_GYRO:
                 self.kvh.add(t, a, nav, 0.0)
+                self._kvh_good_t = t
                 dr.yaw_rate(t, self.kvh.rate)
                 kvh_seen = True
             else:
@@ -591,12 +636,14 @@ class NavFilter:
                               if seen) or "no aids: extrapolated")
 
 
-def _slope(seen: list[tuple[float, float, float]]) -> float:
-    """Least-squares slope of innovation against time (one point: zero)."""
+def _robust_slope(seen: list[tuple[float, float, float]]) -> float:
+    """Theil-Sen slope of innovation against time: the median of the pairwise slopes, which a
+    step or a few outliers do not move (fewer than two points: zero)."""
     if len(seen) < 2:
         return 0.0
     t = np.array([s[0] for s in seen])
     z = np.array([s[1] for s in seen])
-    t = t - t.mean()
-    den = float(t @ t)
-    return float(t @ (z - z.mean())) / den if den > 0.0 else 0.0
+    i, j = np.triu_indices(len(seen), 1)
+    dt = t[j] - t[i]
+    keep = dt > 0.0
+    return float(np.median((z[j] - z[i])[keep] / dt[keep])) if keep.any() else 0.0

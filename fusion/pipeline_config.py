@@ -57,6 +57,10 @@ class PipelineConfig:
     std_every_s: float = 0.1
     # A KVH sample older than this at update time does not aid the heading.
     yaw_stale_s: float = 0.2
+    # The KVH's time stamps' error (s, one sigma): it has no counter of its own, so its lines
+    # are stamped at receipt on the host, de-jittered by rate (drivers/timing.py), and a
+    # USB-serial adapter's latency varies by milliseconds.
+    yaw_time_std_s: float = 0.01
     # No velocity aiding fused for this long while navigating: state DEGRADED.
     degraded_after_s: float = 1.0
     # Stationary detection for ZUPT (extended mode): wheel speed and body rate below these.
