@@ -304,7 +304,7 @@ class ErrorStateEkf:
               w_ie: tuple[float, float, float], w_in: tuple[float, float, float],
               gravity_gradient: float) -> None:
         """The error dynamics F at this state (also what :meth:`horizon` carries P with): the
-        entries that depend on it, written in one call at the flat indices ``_F_AT`` gives
+        entries that depend on it, written in one call at the flat indices ``_F_at`` gives
         (the constant ones are set once, in ``__init__``)."""
         # δv̇ = [f×] φ  (A_n × δΨ of eq. 15)
         values = [-fd, fe, fd, -fn, -fe, fn]

@@ -87,7 +87,7 @@ class NavFilter:
         # The corrected z rates over the last three sigma of the KVH stamps' error (a ring):
         # a KVH sample may belong anywhere in that time.
         span = 3.0 * config.yaw_time_std_s * config.imu_rate_hz
-        self._wz_ring = [0.0] * max(2, int(math.ceil(span)) + 1)
+        self._wz_ring = [0.0] * max(2, math.ceil(span) + 1)
         self._ring_i = 0
         self._kvh_good_t = t  # the last KVH sample that was plausible
         self.gyro_monitor = YawGyroMonitor(self.fp, config.yaw_time_std_s)

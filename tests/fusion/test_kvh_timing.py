@@ -23,6 +23,7 @@ from fusion.navfilter import _robust_slope
 from fusion.pipeline import Pipeline, PipelineConfig
 from fusion.replay import replay
 from fusion.sim import simulate
+from tests.fusion.streaming import feed
 
 SEED = 2  # the bench's seed in tests/e2e/test_e2e_integrity.py
 
@@ -74,23 +75,10 @@ def test_kvh_stamps_jittered_by_3_ms_raise_no_gyro_alarm_and_no_reset(clean) -> 
 
 
 def _stream_until(ds: Dataset, cfg: PipelineConfig, end_s: float) -> Pipeline:
-    """The pipeline fed in time order (KVH before wheels before IMU at equal times) up to
-    ``end_s``."""
     pipe = Pipeline(cfg)
-    events = sorted([(t, 0, i) for i, t in enumerate(ds.yaw_gyro[:, 0])]
-                    + [(t, 1, i) for i, t in enumerate(ds.wheels[:, 0])])
-    a = 0
-    for row in ds.imu:
-        if row[0] > end_s:
+    for t in feed(pipe, ds):
+        if t >= end_s:
             break
-        while a < len(events) and events[a][0] <= row[0]:
-            _, kind, j = events[a]
-            if kind:
-                pipe.wheels(*ds.wheels[j, :3], True)
-            else:
-                pipe.yaw_gyro(*ds.yaw_gyro[j, :2], True)
-            a += 1
-        pipe.imu(*row[:7])
     return pipe
 
 

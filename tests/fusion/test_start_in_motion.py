@@ -15,6 +15,7 @@ import pytest
 
 from fusion.pipeline import Pipeline, PipelineConfig
 from fusion.sim import SensorErrors, simulate
+from tests.fusion.streaming import feed
 
 
 @pytest.fixture(scope="module")
@@ -25,18 +26,7 @@ def started() -> tuple[object, np.ndarray, object]:
     ds = sim.dataset
     assert ds.truth is not None
     pipe = Pipeline(PipelineConfig.from_meta(ds.meta, "extended", mcra=False))
-    events = sorted([(t, 0, i) for i, t in enumerate(ds.yaw_gyro[:, 0])]
-                    + [(t, 1, i) for i, t in enumerate(ds.wheels[:, 0])])
-    a = 0
-    for row in ds.imu:
-        while a < len(events) and events[a][0] <= row[0]:
-            _, kind, j = events[a]
-            if kind:
-                pipe.wheels(*ds.wheels[j, :3], True)
-            else:
-                pipe.yaw_gyro(*ds.yaw_gyro[j, :2], True)
-            a += 1
-        pipe.imu(*row[:7])
+    for _ in feed(pipe, ds):
         if pipe.filter is not None:
             break
     f = pipe.filter
