@@ -8,7 +8,8 @@ other inputs of that thread in place (``/clock``: the UTC offset, ``/set_pose``)
 configuration (metadata ``config``) and the published poses. Feeding the same inputs in the
 same order to a :class:`daemon.navcore.NavCore` built from the same configuration gives the
 same poses, byte for byte, UTC included. A pose the service published out of band (the
-``lost`` notice, which depends on the wall clock) only advances the sequence number.
+"imu late" and ``lost`` notices, which depend on the wall clock: the last pose again, with the
+state it has now) only advances the sequence number.
 """
 
 from __future__ import annotations
@@ -123,6 +124,7 @@ def replay_recording(paths: Iterable[Path]) -> ReplayResult:
     seq = 0
     utc_offset = 0.0
     frame = PoseFrame()
+    last_t: float | None = None  # the last recorded pose's time
     sample_topics = set(SAMPLE_TOPICS.values())
     for path in files:
         rec = read_recording(path)
@@ -154,10 +156,13 @@ def replay_recording(paths: Iterable[Path]) -> ReplayResult:
             elif m.topic == "/set_pose":
                 core.set_pose(parse_set_pose(m.data))
             elif m.topic == pose_topic:
-                if json.loads(m.data).get("state") == "lost":
-                    seq += 1  # the out-of-band lost notice
+                pose = json.loads(m.data)
+                t_mono = pose.get("t_mono")
+                if pose.get("state") == "lost" or (t_mono is not None and t_mono == last_t):
+                    seq += 1  # an out-of-band notice: the last pose again, its state now
                 else:
                     result.recorded.append(m.data)
+                last_t = t_mono
     if not rec.complete and len(result.poses) > len(result.recorded):
         # A torn file: the last poses computed may not have reached the disk.
         del result.poses[len(result.recorded):]

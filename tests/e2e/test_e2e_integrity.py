@@ -17,6 +17,7 @@ import pytest
 import serial
 
 from daemon.bench import BOUND, Bench, BenchOptions, verdict
+from daemon.mcap_replay import replay_recording
 
 from .conftest import daemon_log
 
@@ -121,3 +122,7 @@ def test_imu_killed_for_3_s_and_one_damaged_kvh_line(tmp_path: Path) -> None:
     assert inside >= BOUND.consistency_needed("extended"), failures
     assert not failures, failures
     assert math.isfinite(values["rms_horizontal_m"])
+    # The recording replays to the very poses published, the wall clock's "imu late" and
+    # "lost" notices (the last pose again, in its new state) told apart from the poses.
+    replayed = replay_recording([bench.dir / "recordings"])
+    assert replayed.identical, f"replay differs at pose {replayed.first_difference()}"
