@@ -214,9 +214,9 @@ class NavFilter:
         if kvh.seen and t - kvh.t > self.config.yaw_stale_s:
             # Back after a silence or a run of implausible samples: what it turned meanwhile
             # is unknown, so its integral starts again from the filter's heading.
-            self._reanchor_kvh()
             log.info("KVH usable again after %.2f s: its heading re-anchored to the filter's",
                      t - kvh.t)
+            self._reanchor_kvh()
         if self._rates_seen >= 2:
             # The IMU's z rate over the KVH's interval: the two filter steps it spans.
             wz = self.wb[2]
