@@ -7,6 +7,13 @@ KVH's, or the IMU's z gyro's while starting) give the displacement in NED at a g
 odometer scale (``scale_std`` relative) along track, the heading error across it, the pitch
 error vertically; :meth:`DeadReckoning.variance` says how much.
 
+A hole in a stream (a stalled link or host: no sample for longer than ``HOLE_S``) is crossed
+at the mean of the values on either side, and what the truck may have done inside it is
+counted (:attr:`speed_hole_s4`: the holes' lengths to the fourth, for a bound on the
+acceleration to turn into a distance; :attr:`rate_hole_s3`: to the third, for a random walk
+of the yaw rate to turn into an angle; and the two sides' disagreement over each), so the
+caller can grow its covariance by that much.
+
 Compiled with mypyc at install (``setup.py``): its classes cannot be subclassed or given new
 attributes from interpreted code, and replacing one of its functions at run time (a test's
 monkeypatch) does not change the compiled modules that call it. Edited, it runs interpreted
@@ -16,6 +23,8 @@ until the next install (``fusion/__init__.py``).
 from __future__ import annotations
 
 import math
+
+HOLE_S = 0.05  # an interval between two samples of one stream longer than this is a hole
 
 
 class DeadReckoning:
@@ -38,6 +47,17 @@ class DeadReckoning:
         self.distance_m = 0.0
         self.speed_samples = 0
         self.rate_samples = 0
+        # The holes: Σ length⁴ (speed), Σ length³ (yaw rate), and Σ (change across the hole ×
+        # length / 2)² (m², rad²).
+        self._speed_t = self._rate_t = t0
+        self.speed_hole_s4 = self.rate_hole_s3 = 0.0
+        self.speed_hole_m2 = self.rate_hole_rad2 = 0.0
+
+    def seed(self, speed_mps: float, yaw_rate_rad_s: float) -> None:
+        """The speed and yaw rate at ``t0`` (the INS's), as if sampled then: a first sample
+        that comes late is a hole from ``t0``."""
+        self.speed_mps, self.yaw_rate_rad_s = speed_mps, yaw_rate_rad_s
+        self.speed_samples = self.rate_samples = 1
 
     @property
     def turned_rad(self) -> float:
@@ -65,18 +85,43 @@ class DeadReckoning:
 
     def speed(self, t: float, speed_mps: float) -> None:
         """A speed measured over the interval ending at ``t`` (the encoders' mean)."""
-        self.speed_mps = speed_mps
+        hole = t - self._speed_t
+        if hole > HOLE_S and self.speed_samples:
+            before = self.speed_mps
+            self.speed_mps = 0.5 * (before + speed_mps)
+            self.speed_hole_s4 += hole ** 4
+            self.speed_hole_m2 += (0.5 * (speed_mps - before) * hole) ** 2
+        else:
+            self.speed_mps = speed_mps
         self._advance(t)
+        self.speed_mps = speed_mps
+        self._speed_t = t
         self.speed_samples += 1
 
     def yaw_rate(self, t: float, rate_rad_s: float) -> None:
         """A yaw rate measured over the interval ending at ``t``."""
-        self.yaw_rate_rad_s = rate_rad_s
+        hole = t - self._rate_t
+        if hole > HOLE_S and self.rate_samples:
+            before = self.yaw_rate_rad_s
+            self.yaw_rate_rad_s = 0.5 * (before + rate_rad_s)
+            self.rate_hole_s3 += hole ** 3
+            self.rate_hole_rad2 += (0.5 * (rate_rad_s - before) * hole) ** 2
+        else:
+            self.yaw_rate_rad_s = rate_rad_s
         self._advance(t)
+        self.yaw_rate_rad_s = rate_rad_s
+        self._rate_t = t
         self.rate_samples += 1
 
     def until(self, t: float) -> None:
-        """Carry on to ``t`` at the last speed and rate."""
+        """Carry on to ``t`` at the last speed and rate (a hole at the end counted too)."""
+        for last, kind in ((self._speed_t, 0), (self._rate_t, 1)):
+            hole = t - last
+            if hole > HOLE_S:
+                if kind == 0:
+                    self.speed_hole_s4 += hole ** 4
+                else:
+                    self.rate_hole_s3 += hole ** 3
         self._advance(t)
 
     def variance(self, scale_std: float, heading_std: float, pitch_std: float

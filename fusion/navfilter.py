@@ -29,7 +29,7 @@ from fusion import aid_zupt
 from fusion.aid_heading import KvhHeading
 from fusion.aid_wheels import WheelWindow, body_velocity, lever_m, nhc_measurement
 from fusion.counters import Counters
-from fusion.dead_reckoning import DeadReckoning
+from fusion.dead_reckoning import HOLE_S, DeadReckoning
 from fusion.earth import A_M, earth_rate
 from fusion.ekf import A0, BA0, BG0, BK, CHI2_GATE, EK, P0, SC, V0, ErrorStateEkf
 from fusion.gyro_monitor import YawGyroMonitor
@@ -44,6 +44,10 @@ from fusion.strapdown import Strapdown
 log = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
+
+# What a yaw rate may do inside a hole in the KVH's samples: a random walk of this density
+# (rad/s per √s; over a 1 s hole about 0.7° of heading, over 10 s about 20°).
+_YAW_RATE_WALK = 0.02
 
 # The paper mode's "follow" factor: process noise this many times the aid's variance per
 # update period, so the 9-state filter does not average a correlated aiding error down.
@@ -543,6 +547,7 @@ class NavFilter:
         levelled = self._level_after(imu_after, wheels_after)
         dr = DeadReckoning(self.tj, yaw, pitch,
                            None if levelled is None else (t_end, levelled[1]))
+        dr.seed(math.sqrt(nav.vn * nav.vn + nav.ve * nav.ve + nav.vd * nav.vd), self.wb[2])
         r = self.config.vehicle.wheel_radius_m
         kvh_seen = False
         speed = None
@@ -557,10 +562,8 @@ class NavFilter:
                 dr.speed(t, speed)
                 self.last_wheel_t = t
                 self._last_speed = speed
-        if speed is None:  # no wheels either: on at the last velocity
-            dr.speed_mps = math.sqrt(nav.vn * nav.vn + nav.ve * nav.ve + nav.vd * nav.vd)
-        if not kvh_seen:  # no KVH: on at the last yaw rate
-            dr.yaw_rate_rad_s = self.wb[2]
+                self._speeds.append(speed)  # the velocity after the outage is these speeds
+        # No wheels (no KVH): on at the INS's last speed (yaw rate), the seed.
         dr.until(t_end)
         north, east, down = dr.north_m, dr.east_m, dr.down_m
         nav.moved_to(nav.lat + north / (nav.rm + nav.h),
@@ -572,6 +575,13 @@ class NavFilter:
         # What the dead reckoning cannot know grows the covariance.
         heading_var = self._heading_var() + (fp.kvh_arw ** 2 * gap + (fp.kvh_bias * gap) ** 2
                                              if kvh_seen else (fp.max_accel * gap) ** 2)
+        # Holes in the aiding streams (a stalled host or link): what the speed and the yaw
+        # rate may have done inside them, at the vehicle's acceleration bounds.
+        hole_heading_var = _YAW_RATE_WALK ** 2 * dr.rate_hole_s3 / 3.0 \
+            + dr.rate_hole_rad2 if kvh_seen else 0.0
+        hole_along_var = (fp.max_accel / 4.0) ** 2 * dr.speed_hole_s4 + dr.speed_hole_m2 \
+            if speed is not None else 0.0
+        heading_var += hole_heading_var
         # Roll and pitch are not carried over the outage: the road's grade and bank change
         # under the truck meanwhile, at its last roll and pitch rates at least, and by what
         # an in-motion levelling could tell (the accelerometer bias and the vibration).
@@ -587,7 +597,7 @@ class NavFilter:
                                (0.5 * (levelled[1] - pitch)) ** 2
                                + (0.5 * (levelled[0] - roll0)) ** 2)
         pos = dr.variance(fp.wheel_scale_std, math.sqrt(heading_var), math.sqrt(path_var))
-        blind = (0.5 * fp.max_accel * gap * gap) ** 2 if speed is None else 0.0
+        blind = (0.5 * fp.max_accel * gap * gap) ** 2 if speed is None else hole_along_var
         # The outage breaks what tied position, velocity and attitude to each other and to
         # the biases: each is known afresh, the biases' own block kept.
         P = ekf.P
@@ -612,13 +622,15 @@ class NavFilter:
             P[:, A0 + 2] = -ek
             P[A0 + 2, A0 + 2] = max(heading_var, float(ek[EK]))
             P.flat[:: ekf.n + 1] += ekf.Q * gap
+        # The velocity from the last wheel speeds; as far as the truck can accelerate since
+        # the last of them (the whole outage without wheels, the end of a hole).
         if speed is not None:
             self._velocity_from_wheels(t_end)
-            self.distance_m += dr.distance_m
-        else:
+        since = gap if speed is None else t_end - self.last_wheel_t
+        if since > HOLE_S:
             for i in range(3):
-                ekf.inflate(V0 + i, (fp.max_accel * gap) ** 2)
-            self.distance_m += dr.distance_m
+                ekf.inflate(V0 + i, (fp.max_accel * since) ** 2)
+        self.distance_m += dr.distance_m
         self.tj = self._pt = t_end
         self._pvn, self._pve, self._pvd = nav.vn, nav.ve, nav.vd
         self._next_update = t_end + self._update_period
@@ -627,6 +639,10 @@ class NavFilter:
             s.rejected_since = math.inf
         for seen in self._rejected.values():
             seen.clear()
+        if hole_heading_var > 0.0:
+            # The KVH's integral crossed the hole its own way: it starts again from the
+            # heading the dead reckoning carried across.
+            self._reanchor_kvh()
         self._monitor_reference(t_end)  # its window cannot span the outage
         self.counters.resets += 1
         self.counters.gaps_bridged += 1

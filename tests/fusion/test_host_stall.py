@@ -1,0 +1,51 @@
+"""A stalled host, from outside the pipeline: rows deleted from a simulated run.
+
+The IMU is silent for 6 s while the truck drives, and the KVH and the wheels for the first 5 s
+of it (their samples lost as well, as a tty or socket buffer drops them), so the dead reckoning
+over the outage has a 5 s hole in both of its streams. It used to carry the first sample after
+the hole back over it as if the truck had done that all along, with the covariance of a
+continuous stream: 41 % of the time inside 3 sigma afterwards (seed 1).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from fusion.dead_reckoning import DeadReckoning
+from fusion.metrics import consistency
+from fusion.pipeline import PipelineConfig
+from fusion.replay import replay
+from fusion.sim import simulate
+
+
+def _without(a: np.ndarray, start_s: float, end_s: float) -> np.ndarray:
+    return a[~((a[:, 0] > start_s) & (a[:, 0] < end_s))]
+
+
+@pytest.mark.parametrize("seed", [1])
+def test_an_outage_with_holes_in_the_aiding_streams_stays_inside_3_sigma(seed: int) -> None:
+    ds = simulate("ntu-loop", seed).dataset
+    t0 = 150.0  # driving the loop
+    ds = dataclasses.replace(ds, imu=_without(ds.imu, t0, t0 + 6.0),
+                             yaw_gyro=_without(ds.yaw_gyro, t0, t0 + 5.0),
+                             wheels=_without(ds.wheels, t0, t0 + 5.0))
+    poses, pipe = replay(ds, PipelineConfig.from_meta(ds.meta, "extended"))
+    assert pipe.counters.gaps_bridged == 1
+    inside = consistency(poses, ds.truth)
+    assert min(inside.values()) >= 0.99, inside
+
+
+def test_dead_reckoning_crosses_a_hole_at_the_mean_and_counts_it() -> None:
+    dr = DeadReckoning(0.0, 0.0, 0.0)
+    dr.seed(10.0, 0.0)
+    dr.speed(0.01, 10.0)
+    dr.speed(4.01, 14.0)  # 4 s without a sample: 12 m/s on average, not 14
+    dr.until(4.01)
+    assert dr.distance_m == pytest.approx(0.1 + 4.0 * 12.0)
+    assert dr.speed_hole_s4 == pytest.approx(4.0 ** 4)
+    assert dr.speed_hole_m2 == pytest.approx((0.5 * 4.0 * 4.0) ** 2)
+    # The yaw rate was never sampled: a hole from the start to the end.
+    assert dr.rate_hole_s3 == pytest.approx(4.01 ** 3)
