@@ -9,10 +9,10 @@ error vertically; :meth:`DeadReckoning.variance` says how much.
 
 A hole in a stream (a stalled link or host: no sample for longer than ``HOLE_S``) is crossed
 at the mean of the values on either side, and what the truck may have done inside it is
-counted (:attr:`speed_hole_s4`: the holes' lengths to the fourth, for a bound on the
-acceleration to turn into a distance; :attr:`rate_hole_s3`: to the third, for a random walk
-of the yaw rate to turn into an angle; and the two sides' disagreement over each), so the
-caller can grow its covariance by that much.
+counted (:class:`Holes`: the speed's holes' lengths to the fourth, for a bound on the
+acceleration to turn into a distance; the yaw rate's to the third, for a random walk of the
+rate to turn into an angle; and the two sides' disagreement over each), so the caller can
+grow its covariance by that much.
 
 Compiled with mypyc at install (``setup.py``): its classes cannot be subclassed or given new
 attributes from interpreted code, and replacing one of its functions at run time (a test's
@@ -25,6 +25,34 @@ from __future__ import annotations
 import math
 
 HOLE_S = 0.05  # an interval between two samples of one stream longer than this is a hole
+
+
+class Holes:
+    """The holes of one stream: Σ length^``power`` (s^power) and Σ (change across the hole ×
+    length / 2)² (the two sides' disagreement over it, in the stream's unit × s, squared)."""
+
+    def __init__(self, t0: float, power: int) -> None:
+        self.t = t0  # the last sample's time
+        self.power = power
+        self.length_sum = 0.0
+        self.jump_var = 0.0
+
+    def across(self, t: float, before: float, value: float, sampled: bool) -> float:
+        """The value to carry over the interval up to a sample ``value`` at ``t``: the mean of
+        its two sides across a hole (``sampled``: ``before`` was a sample), else its own."""
+        hole = t - self.t
+        self.t = t
+        if hole <= HOLE_S or not sampled:
+            return value
+        self.length_sum += hole ** self.power
+        self.jump_var += (0.5 * (value - before) * hole) ** 2
+        return 0.5 * (before + value)
+
+    def close(self, t: float) -> None:
+        """A hole from the last sample to ``t``, the end, counted too."""
+        hole = t - self.t
+        if hole > HOLE_S:
+            self.length_sum += hole ** self.power
 
 
 class DeadReckoning:
@@ -47,11 +75,10 @@ class DeadReckoning:
         self.distance_m = 0.0
         self.speed_samples = 0
         self.rate_samples = 0
-        # The holes: Σ length⁴ (speed), Σ length³ (yaw rate), and Σ (change across the hole ×
-        # length / 2)² (m², rad²).
-        self._speed_t = self._rate_t = t0
-        self.speed_hole_s4 = self.rate_hole_s3 = 0.0
-        self.speed_hole_m2 = self.rate_hole_rad2 = 0.0
+        # The holes: the speed's for an acceleration bound (length⁴), the yaw rate's for a
+        # random walk (length³).
+        self.speed_holes = Holes(t0, 4)
+        self.rate_holes = Holes(t0, 3)
 
     def seed(self, speed_mps: float, yaw_rate_rad_s: float) -> None:
         """The speed and yaw rate at ``t0`` (the INS's), as if sampled then: a first sample
@@ -85,43 +112,24 @@ class DeadReckoning:
 
     def speed(self, t: float, speed_mps: float) -> None:
         """A speed measured over the interval ending at ``t`` (the encoders' mean)."""
-        hole = t - self._speed_t
-        if hole > HOLE_S and self.speed_samples:
-            before = self.speed_mps
-            self.speed_mps = 0.5 * (before + speed_mps)
-            self.speed_hole_s4 += hole ** 4
-            self.speed_hole_m2 += (0.5 * (speed_mps - before) * hole) ** 2
-        else:
-            self.speed_mps = speed_mps
+        self.speed_mps = self.speed_holes.across(t, self.speed_mps, speed_mps,
+                                                 self.speed_samples > 0)
         self._advance(t)
         self.speed_mps = speed_mps
-        self._speed_t = t
         self.speed_samples += 1
 
     def yaw_rate(self, t: float, rate_rad_s: float) -> None:
         """A yaw rate measured over the interval ending at ``t``."""
-        hole = t - self._rate_t
-        if hole > HOLE_S and self.rate_samples:
-            before = self.yaw_rate_rad_s
-            self.yaw_rate_rad_s = 0.5 * (before + rate_rad_s)
-            self.rate_hole_s3 += hole ** 3
-            self.rate_hole_rad2 += (0.5 * (rate_rad_s - before) * hole) ** 2
-        else:
-            self.yaw_rate_rad_s = rate_rad_s
+        self.yaw_rate_rad_s = self.rate_holes.across(t, self.yaw_rate_rad_s, rate_rad_s,
+                                                     self.rate_samples > 0)
         self._advance(t)
         self.yaw_rate_rad_s = rate_rad_s
-        self._rate_t = t
         self.rate_samples += 1
 
     def until(self, t: float) -> None:
         """Carry on to ``t`` at the last speed and rate (a hole at the end counted too)."""
-        for last, kind in ((self._speed_t, 0), (self._rate_t, 1)):
-            hole = t - last
-            if hole > HOLE_S:
-                if kind == 0:
-                    self.speed_hole_s4 += hole ** 4
-                else:
-                    self.rate_hole_s3 += hole ** 3
+        self.speed_holes.close(t)
+        self.rate_holes.close(t)
         self._advance(t)
 
     def variance(self, scale_std: float, heading_std: float, pitch_std: float

@@ -577,10 +577,11 @@ class NavFilter:
                                              if kvh_seen else (fp.max_accel * gap) ** 2)
         # Holes in the aiding streams (a stalled host or link): what the speed and the yaw
         # rate may have done inside them, at the vehicle's acceleration bounds.
-        hole_heading_var = _YAW_RATE_WALK ** 2 * dr.rate_hole_s3 / 3.0 \
-            + dr.rate_hole_rad2 if kvh_seen else 0.0
-        hole_along_var = (fp.max_accel / 4.0) ** 2 * dr.speed_hole_s4 + dr.speed_hole_m2 \
-            if speed is not None else 0.0
+        rh, sh = dr.rate_holes, dr.speed_holes
+        hole_heading_var = (_YAW_RATE_WALK ** 2 * rh.length_sum / 3.0 + rh.jump_var
+                            if kvh_seen else 0.0)
+        hole_along_var = ((fp.max_accel / 4.0) ** 2 * sh.length_sum + sh.jump_var
+                          if speed is not None else 0.0)
         heading_var += hole_heading_var
         # Roll and pitch are not carried over the outage: the road's grade and bank change
         # under the truck meanwhile, at its last roll and pitch rates at least, and by what

@@ -45,7 +45,7 @@ def test_dead_reckoning_crosses_a_hole_at_the_mean_and_counts_it() -> None:
     dr.speed(4.01, 14.0)  # 4 s without a sample: 12 m/s on average, not 14
     dr.until(4.01)
     assert dr.distance_m == pytest.approx(0.1 + 4.0 * 12.0)
-    assert dr.speed_hole_s4 == pytest.approx(4.0 ** 4)
-    assert dr.speed_hole_m2 == pytest.approx((0.5 * 4.0 * 4.0) ** 2)
+    assert dr.speed_holes.length_sum == pytest.approx(4.0 ** 4)
+    assert dr.speed_holes.jump_var == pytest.approx((0.5 * 4.0 * 4.0) ** 2)
     # The yaw rate was never sampled: a hole from the start to the end.
-    assert dr.rate_hole_s3 == pytest.approx(4.01 ** 3)
+    assert dr.rate_holes.length_sum == pytest.approx(4.01 ** 3)
