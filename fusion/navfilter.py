@@ -575,8 +575,8 @@ class NavFilter:
         # What the dead reckoning cannot know grows the covariance.
         heading_var = self._heading_var() + (fp.kvh_arw ** 2 * gap + (fp.kvh_bias * gap) ** 2
                                              if kvh_seen else (fp.max_accel * gap) ** 2)
-        # Holes in the aiding streams (a stalled host or link): what the speed and the yaw
-        # rate may have done inside them, at the vehicle's acceleration bounds.
+        # Holes in the aiding streams (a stalled host or link): what the speed may have done
+        # inside them at the vehicle's acceleration bound, the yaw rate as a random walk.
         rh, sh = dr.rate_holes, dr.speed_holes
         hole_heading_var = (_YAW_RATE_WALK ** 2 * rh.length_sum / 3.0 + rh.jump_var
                             if kvh_seen else 0.0)
