@@ -25,7 +25,8 @@ from setuptools.command.build_ext import build_ext
 # other natively; numpy-heavy modules used a few times a second are left interpreted).
 HOT_PATH = ("rotation", "earth", "strapdown", "odometry", "counters", "pose", "pipeline_config",
             "horizon", "aid_wheels", "aid_heading", "navfilter", "predictor", "start",
-            "pipeline", "replay", "iir", "dead_reckoning", "integrity", "gyro_monitor", "floats")
+            "pipeline", "replay", "iir", "dead_reckoning", "integrity", "gyro_monitor", "floats",
+            "rate_blocks")
 COMPILED = [f"fusion/{name}.py" for name in HOT_PATH]
 HERE = Path(__file__).parent
 

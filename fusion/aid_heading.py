@@ -35,11 +35,10 @@ import math
 import numpy as np
 
 from fusion.ekf import A0, EK, FilterParams
+from fusion.rate_blocks import RateBlocks
 from fusion.strapdown import Strapdown
 
 FloatArray = np.ndarray
-
-_BLOCK_S = 0.1  # the yaw-rate means whose changes meet the stamps' error
 
 
 class KvhHeading:
@@ -58,9 +57,7 @@ class KvhHeading:
     _tol_params: FilterParams | None
     _tol_fixed: float
     time_std_s: float
-    _block_sum: float
-    _block_dt: float
-    _block_mean: float
+    _blocks: RateBlocks
     _timing_var: float
 
     def __init__(self) -> None:
@@ -76,8 +73,7 @@ class KvhHeading:
         self._tol_fixed = 0.0
         # The stamps' error (s) and what it left in the integral since the last take.
         self.time_std_s = 0.0
-        self._block_sum = self._block_dt = 0.0
-        self._block_mean = math.nan
+        self._blocks = RateBlocks()
         self._timing_var = 0.0
 
     def start(self, yaw_rad: float, t: float, var: float) -> None:
@@ -119,14 +115,7 @@ class KvhHeading:
         yaw_rate = (math.sin(roll) * ry + math.cos(roll) * rz) / math.cos(pitch)
         dt = t - self.t
         self.yaw_rad += yaw_rate * dt
-        self._block_sum += yaw_rate * dt
-        self._block_dt += dt
-        if self._block_dt >= _BLOCK_S:
-            mean = self._block_sum / self._block_dt
-            if not math.isnan(self._block_mean):
-                self._timing_var += (self.time_std_s * (mean - self._block_mean)) ** 2
-            self._block_mean = mean
-            self._block_sum = self._block_dt = 0.0
+        self._timing_var += (self.time_std_s * self._blocks.add(yaw_rate, dt)) ** 2
         self.seen = True
         self.t = t
         self.rate = yaw_rate

@@ -27,8 +27,7 @@ import math
 from collections import deque
 
 from fusion.ekf import FilterParams
-
-_BLOCK_S = 0.1  # the rate means whose changes make the total variation
+from fusion.rate_blocks import RateBlocks
 
 
 class YawGyroMonitor:
@@ -39,8 +38,7 @@ class YawGyroMonitor:
         # (t, rate difference × dt, the yaw rate's total variation up to t)
         self._samples: deque[tuple[float, float, float]] = deque()
         self._variation = 0.0  # Σ |change| of the IMU's 0.1 s mean z rates
-        self._block_sum = self._block_dt = 0.0
-        self._block_mean = math.nan
+        self._blocks = RateBlocks()
         self._sum = 0.0
         self._last_t = math.nan
         self._ref_bg = 0.0
@@ -65,14 +63,7 @@ class YawGyroMonitor:
         if not math.isnan(self._last_t):
             dt = t - self._last_t
             d = ((kvh_rate - self._ref_bk) - (imu_rate_z - self._ref_bg)) * dt
-            self._block_sum += imu_rate_z * dt
-            self._block_dt += dt
-            if self._block_dt >= _BLOCK_S:
-                mean = self._block_sum / self._block_dt
-                if not math.isnan(self._block_mean):
-                    self._variation += abs(mean - self._block_mean)
-                self._block_mean = mean
-                self._block_sum = self._block_dt = 0.0
+            self._variation += abs(self._blocks.add(imu_rate_z, dt))
             self._samples.append((t, d, self._variation))
             self._sum += d
             while self._samples and self._samples[0][0] <= t - self.window_s:
