@@ -138,17 +138,17 @@ class KvhHeading:
         """The integrated heading carried to ``t`` at the last rate."""
         return self.yaw_rad + self.rate * (t - self.t)
 
-    def measurement(self, nav: Strapdown, t: float, fp: FilterParams, states: int,
-                    time_std_s: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+    def measurement(self, nav: Strapdown, t: float, fp: FilterParams, states: int
+                    ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(z, H, R) at the INS state's time ``t``: INS yaw minus the KVH heading carried
-        to ``t`` (eq. 28), H on the heading error (-φ_D, and the tilt's share of it).
-        ``time_std_s``: the KVH stamps' error, which puts its heading that far from ``t``."""
+        to ``t`` (eq. 28), H on the heading error (-φ_D, and the tilt's share of it). The
+        stamps' error (``time_std_s``) puts its heading that far from ``t``."""
         _roll, pitch, yaw = nav.euler()
         z = np.array([math.remainder(yaw - self.heading_at(t), 2.0 * math.pi)])
         h = np.zeros((1, states))
         # One KVH interval of its white noise (the interpolation to t), and the heading the
         # truck turns through in the stamps' error.
-        r = fp.kvh_arw ** 2 / fp.kvh_rate_hz + (self.rate * time_std_s) ** 2
+        r = fp.kvh_arw ** 2 / fp.kvh_rate_hz + (self.rate * self.time_std_s) ** 2
         if fp.extended:
             tp = math.tan(pitch)
             h[0, A0] = -tp * math.cos(yaw)

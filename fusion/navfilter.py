@@ -308,7 +308,7 @@ class NavFilter:
             else:
                 self.kvh.anchor_var += timing_var
         if self.kvh.fresh(self.tj, cfg.yaw_stale_s):
-            z, h, r = self.kvh.measurement(nav, self.tj, fp, states, cfg.yaw_time_std_s)
+            z, h, r = self.kvh.measurement(nav, self.tj, fp, states)
             tests.append(("heading", z, h, r, 0))
         accepted = False
         for name, z, h, r, _ in tests:
