@@ -6,8 +6,19 @@ offset is the lower envelope of ``host receipt time - index / rate`` over a slid
 least-delayed samples pin it, the jitter of the others goes away. ``latency_s`` (the frame's own
 transmission time, which even the least-delayed sample suffers) is subtracted.
 
-When the device rate is only nominal (KVH ±3 %, wheel node crystal), ``learn_rate`` fits it as
-the least-squares slope of index against receipt time over a long window.
+The window is one of device time (of the counter), not of receipt: when the host stalls, the
+samples measured meanwhile arrive late, in a burst, and the minimum from before the stall is
+still the one that dates them (a window of receipt time forgot it while nothing came, and then
+stamped the burst as it arrived, seconds late). And the offset rises no faster than two clocks
+can drift apart (``max_drift``, once the rate is known), so a stall longer than the window
+does not date its backlog by its receipt either.
+
+When the device rate is only nominal (KVH ±3 %, wheel node crystal), ``learn_rate`` fits it
+over a long window, as the slope of the lower envelope too: through the least-delayed sample of
+each of several stretches (a Theil-Sen line, so a stretch that was all backlog does not tilt
+it). A least-squares line through every receipt leans towards a stall's late samples: host
+stalls of 0.4-5 s put ±1.2 % into the rate (the stalls of ``tests/drivers``' clock test), and
+with it into every wheel speed.
 """
 
 from __future__ import annotations
@@ -26,9 +37,12 @@ class CounterClock:
     ``refit_s`` of host time (it drifts slowly).
     """
 
+    #: Stretches of the rate window whose least-delayed samples the rate is fitted through.
+    RATE_STRETCHES = 8
+
     def __init__(self, rate_hz: float, *, window_s: float = 2.0, latency_s: float = 0.0,
                  learn_rate: bool = False, rate_window_s: float = 20.0,
-                 refit_s: float = 1.0) -> None:
+                 refit_s: float = 1.0, max_drift: float = 1e-3) -> None:
         self.nominal_rate_hz = rate_hz
         self.rate_hz = rate_hz
         self.window_s = window_s
@@ -36,10 +50,18 @@ class CounterClock:
         self.learn_rate = learn_rate
         self.rate_window_s = rate_window_s
         self.refit_s = refit_s
+        # How fast the offset may rise (s per s of device time) once the rate is known: ten
+        # times a crystal's tolerance, far more than a learnt rate is still off by; a lost
+        # line (a counter-less device's index one short, 10 ms) is absorbed within 10 s.
+        self.max_drift = max_drift
+        self._rate_known = not learn_rate
         self._anchors: deque[tuple[float, int]] = deque()  # (host time, index), one per batch
-        # (host time, host time - index / rate) with increasing second element: its head is the
+        # (index, host time - index / rate) with increasing second element: its head is the
         # minimum over the window.
-        self._envelope: deque[tuple[float, float]] = deque()
+        self._envelope: deque[tuple[int, float]] = deque()
+        # (index, time) of the last stamp before the latency: the offset's rise is capped from
+        # it (a time, so a refitted rate does not move it)
+        self._pin: tuple[int, float] | None = None
         self._last_fit = -np.inf
         self._last_t = -np.inf
 
@@ -47,27 +69,39 @@ class CounterClock:
         """The counter restarted or jumped: forget the fit (the rate estimate stays)."""
         self._anchors.clear()
         self._envelope.clear()
+        self._pin = None
 
     def _push_envelope(self, host_t: float, index: int) -> None:
         env = self._envelope
         value = host_t - index / self.rate_hz
         while env and env[-1][1] >= value:
             env.pop()
-        env.append((host_t, value))
+        env.append((index, value))
 
     def _refit_rate(self, host_t: float) -> None:
         self._last_fit = host_t
         a = np.array(self._anchors, dtype=np.float64)
-        if a.shape[0] < 8 or a[-1, 0] - a[0, 0] < 2.0:
+        if a.shape[0] < 2 * self.RATE_STRETCHES or a[-1, 0] - a[0, 0] < 2.0:
             return
-        slope = float(np.polyfit(a[:, 0] - a[0, 0], a[:, 1] - a[0, 1], 1)[0])
+        # The least-delayed anchor of each stretch of the window (by index), then the median
+        # of the slopes between them (index per host second).
+        h, i = a[:, 0] - a[0, 0], a[:, 1] - a[0, 1]
+        delay = h - i / self.rate_hz
+        low = [int(k[np.argmin(delay[k])])
+               for k in np.array_split(np.arange(a.shape[0]), self.RATE_STRETCHES)]
+        hl, il = h[low], i[low]
+        dh = hl[None, :] - hl[:, None]
+        pairs = np.triu(dh > 0.25 * (hl[-1] - hl[0]), 1)
+        if not pairs.any():
+            return
+        slope = float(np.median((il[None, :] - il[:, None])[pairs] / dh[pairs]))
         if not 0.8 * self.nominal_rate_hz < slope < 1.2 * self.nominal_rate_hz:
             return
         self.rate_hz = slope
+        self._rate_known = True
         self._envelope.clear()  # its values depend on the rate
-        for h, i in self._anchors:
-            if h >= host_t - self.window_s:
-                self._push_envelope(h, i)
+        for hh, ii in self._anchors:
+            self._push_envelope(hh, ii)
 
     def stamp(self, index: Sequence[int], host_t: float) -> list[float]:
         """Times of samples ``index`` (ascending) all received by ``host_t``.
@@ -80,16 +114,25 @@ class CounterClock:
         last = int(index[-1])
         anchors = self._anchors
         anchors.append((host_t, last))
-        horizon = max(self.window_s, self.rate_window_s if self.learn_rate else 0.0)
-        while len(anchors) > 2 and host_t - anchors[0][0] > horizon:
+        span = max(self.window_s, self.rate_window_s if self.learn_rate else 0.0) * self.rate_hz
+        while len(anchors) > 2 and last - anchors[0][1] > span:
             anchors.popleft()
         self._push_envelope(host_t, last)
         if self.learn_rate and host_t - self._last_fit >= self.refit_s:
             self._refit_rate(host_t)
         env = self._envelope
-        while env[0][0] < host_t - self.window_s:
+        oldest = last - self.window_s * self.rate_hz
+        while env[0][0] < oldest:
             env.popleft()
         offset, rate, latency = env[0][1], self.rate_hz, self.latency_s
+        pin = self._pin
+        if pin is not None:
+            # The last sample's time at most the clocks' drift later than the last batch's
+            # time and the samples between: a faster rise is a late burst, not the clock.
+            drift = self.max_drift if self._rate_known else 0.2
+            steps = max(last - pin[0], 0) / rate
+            offset = min(offset, pin[1] + (1.0 + drift) * steps - last / rate)
+        self._pin = (last, offset + last / rate)
         floor = self._last_t
         # never earlier than what was already published: time stamps are monotonic per device
         t = [max(offset + i / rate - latency, floor) for i in index]

@@ -103,3 +103,53 @@ def test_rate_meter() -> None:
         m.add(k * 0.01, 2)
     assert m.rate_hz(2.99) == pytest.approx(200.0, rel=0.02)
     assert m.rate_hz(10.0) == 0.0
+
+
+def _stalled_reads(true_rate: float, stalls: list[tuple[float, float]], seconds: float,
+                   seed: int) -> list[tuple[list[int], float, np.ndarray]]:
+    """Reads of a device at ``true_rate``: each sample on its own, a jittery millisecond or two
+    after it was measured, except in the host ``stalls`` (start, length); after one the
+    backlog comes in bursts of 30 samples 5 ms apart until the reader has caught up.
+    (indices, receipt time, true times) per read."""
+    rng = np.random.default_rng(seed)
+    t0, n = 500.0, int(seconds * true_rate)
+    reads: list[tuple[list[int], float, np.ndarray]] = []
+    i = 0
+    while i < n:
+        ti = t0 + i / true_rate
+        stall = [s for s in stalls if t0 + s[0] <= ti < t0 + s[0] + s[1]]
+        if not stall:
+            reads.append(([i], ti + 0.001 + rng.exponential(0.001), np.array([ti])))
+            i += 1
+            continue
+        receipt = t0 + stall[0][0] + stall[0][1]  # the reader wakes, drains what is there
+        while i < n and t0 + i / true_rate < receipt:
+            k = i
+            while k < min(n, i + 30) and t0 + k / true_rate < receipt:
+                k += 1
+            idx = np.arange(i, k)
+            reads.append((idx.tolist(), receipt + rng.exponential(0.0005), t0 + idx / true_rate))
+            i = k
+            receipt += 0.005
+    return reads
+
+
+@pytest.mark.parametrize("learn", [False, True])
+def test_counter_clock_dates_a_stalled_hosts_backlog_by_the_counter(learn: bool) -> None:
+    """A host that stops reading for 0.4-5 s gets the samples measured meanwhile in bursts:
+    their stamps stay on the device's grid (within a few ms), the learnt rate on the true one.
+    A window of receipt time forgot the minimum over a stall and stamped the burst as it came
+    (seconds late, then clamped flat); a least-squares rate leant to the late samples."""
+    true_rate = 100.3 if learn else 100.0
+    stalls = [(30.0, 1.9), (38.0, 0.4), (45.0, 5.0), (52.0, 0.4), (53.0, 1.2)]
+    clock = CounterClock(100.0, learn_rate=learn)
+    errors, rates = [], []
+    for idx, host, true_t in _stalled_reads(true_rate, stalls, 70.0, 7):
+        got = np.array(clock.stamp(idx, host))
+        if true_t[0] > 500.0 + 25.0:
+            errors.extend(got - true_t)
+            rates.append(clock.rate_hz)
+    err = np.array(errors)
+    spread = err - np.median(err)
+    assert np.max(np.abs(spread)) < 5e-3, (spread.min(), spread.max())
+    assert np.max(np.abs(np.array(rates) / true_rate - 1.0)) < 1e-3
