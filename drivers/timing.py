@@ -10,8 +10,9 @@ The window is one of device time (of the counter), not of receipt: when the host
 samples measured meanwhile arrive late, in a burst, and the minimum from before the stall is
 still the one that dates them (a window of receipt time forgot it while nothing came, and then
 stamped the burst as it arrived, seconds late). And the offset rises no faster than two clocks
-can drift apart (``max_drift``, once the rate is known), so a stall longer than the window
-does not date its backlog by its receipt either.
+can drift apart (``max_drift``, once the rate is known) unless the rise holds for a window of
+both clocks, so a stall longer than the window does not date its backlog by its receipt either,
+while samples that were lost (a counter-less device's line count falls short) still move it.
 
 When the device rate is only nominal (KVH ±3 %, wheel node crystal), ``learn_rate`` fits it
 over a long window, as the slope of the lower envelope too: through the least-delayed sample of
@@ -62,6 +63,7 @@ class CounterClock:
         # (index, time) of the last stamp before the latency: the offset's rise is capped from
         # it (a time, so a refitted rate does not move it)
         self._pin: tuple[int, float] | None = None
+        self._above: tuple[float, int] | None = None  # (host time, index) the rise began
         self._last_fit = -np.inf
         self._last_t = -np.inf
 
@@ -70,6 +72,7 @@ class CounterClock:
         self._anchors.clear()
         self._envelope.clear()
         self._pin = None
+        self._above = None
 
     def _push_envelope(self, host_t: float, index: int) -> None:
         env = self._envelope
@@ -128,10 +131,20 @@ class CounterClock:
         pin = self._pin
         if pin is not None:
             # The last sample's time at most the clocks' drift later than the last batch's
-            # time and the samples between: a faster rise is a late burst, not the clock.
+            # time and the samples between: a faster rise is a late burst, not the clock...
             drift = self.max_drift if self._rate_known else 0.2
-            steps = max(last - pin[0], 0) / rate
-            offset = min(offset, pin[1] + (1.0 + drift) * steps - last / rate)
+            cap = pin[1] + (1.0 + drift) * max(last - pin[0], 0) / rate - last / rate
+            if offset <= cap:
+                self._above = None
+            else:
+                above = self._above
+                if above is None:
+                    above = self._above = (host_t, last)
+                # ...unless the rise holds for a window of both clocks: then samples were lost
+                # (a counter-less device's line count fell short), and the rise is the device's.
+                if (host_t - above[0] < self.window_s
+                        or last - above[1] < self.window_s * rate):
+                    offset = cap
         self._pin = (last, offset + last / rate)
         floor = self._last_t
         # never earlier than what was already published: time stamps are monotonic per device

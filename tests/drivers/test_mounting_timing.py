@@ -106,29 +106,33 @@ def test_rate_meter() -> None:
 
 
 def _stalled_reads(true_rate: float, stalls: list[tuple[float, float]], seconds: float,
-                   seed: int) -> list[tuple[list[int], float, np.ndarray]]:
+                   seed: int, lost: int = 0) -> list[tuple[list[int], float, np.ndarray]]:
     """Reads of a device at ``true_rate``: each sample on its own, a jittery millisecond or two
     after it was measured, except in the host ``stalls`` (start, length); after one the
-    backlog comes in bursts of 30 samples 5 ms apart until the reader has caught up.
-    (indices, receipt time, true times) per read."""
+    backlog comes in bursts of 30 samples 5 ms apart until the reader has caught up, its
+    first ``lost`` samples missing (an overrun: a counter-less device's count falls short).
+    (indices as the reader counts them, receipt time, true times) per read."""
     rng = np.random.default_rng(seed)
     t0, n = 500.0, int(seconds * true_rate)
     reads: list[tuple[list[int], float, np.ndarray]] = []
-    i = 0
+    i = short = 0
     while i < n:
         ti = t0 + i / true_rate
         stall = [s for s in stalls if t0 + s[0] <= ti < t0 + s[0] + s[1]]
         if not stall:
-            reads.append(([i], ti + 0.001 + rng.exponential(0.001), np.array([ti])))
+            reads.append(([i - short], ti + 0.001 + rng.exponential(0.001), np.array([ti])))
             i += 1
             continue
+        i += lost
+        short += lost
         receipt = t0 + stall[0][0] + stall[0][1]  # the reader wakes, drains what is there
         while i < n and t0 + i / true_rate < receipt:
             k = i
             while k < min(n, i + 30) and t0 + k / true_rate < receipt:
                 k += 1
             idx = np.arange(i, k)
-            reads.append((idx.tolist(), receipt + rng.exponential(0.0005), t0 + idx / true_rate))
+            reads.append(((idx - short).tolist(), receipt + rng.exponential(0.0005),
+                          t0 + idx / true_rate))
             i = k
             receipt += 0.005
     return reads
@@ -153,3 +157,20 @@ def test_counter_clock_dates_a_stalled_hosts_backlog_by_the_counter(learn: bool)
     spread = err - np.median(err)
     assert np.max(np.abs(spread)) < 5e-3, (spread.min(), spread.max())
     assert np.max(np.abs(np.array(rates) / true_rate - 1.0)) < 1e-3
+
+
+def test_counter_clock_follows_samples_lost_in_a_stall() -> None:
+    """A counter-less device (the KVH's line count) that loses 40 lines in each stall: the
+    offset's capped rise gives way once the lateness holds for a window, and the stamps are
+    back on the device's time (within a few ms) from 3 s after each stall on."""
+    stalls = [(30.0, 1.9), (45.0, 5.0)]
+    clock = CounterClock(100.0, learn_rate=True)
+    errors = []
+    for idx, host, true_t in _stalled_reads(100.3, stalls, 70.0, 8, lost=40):
+        got = np.array(clock.stamp(idx, host))
+        after = [true_t[0] - 500.0 - (s + d) for s, d in stalls]
+        if true_t[0] > 525.0 and not any(-d - 0.1 < a < 3.0 for a, (_, d) in zip(after, stalls,
+                                                                              strict=True)):
+            errors.extend(got - true_t)
+    spread = np.array(errors) - np.median(errors)
+    assert np.max(np.abs(spread)) < 5e-3, (spread.min(), spread.max())
