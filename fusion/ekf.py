@@ -31,7 +31,8 @@ observation ``yaw_INS - yaw_KVH = δψ - e_k`` is modelled instead of being trea
 Every noise figure comes from the datasheet table (``[sensors]``), the vehicle table and the
 devices' rates (:meth:`FilterParams.from_specs`), none from a constant here. Measurements are
 fused one source at a time (:meth:`ErrorStateEkf.fuse`), each gated on its own normalised
-innovation; the covariance is updated in Joseph form and kept symmetric.
+innovation; the covariance update is ``P - K S Kᵀ`` (what Joseph's form gives for the optimal
+gain, at half the products; the gain is always the optimal one here), kept symmetric.
 """
 
 from __future__ import annotations
@@ -336,33 +337,34 @@ class ErrorStateEkf:
         result = Fused(False, innov.tolist(), S.diagonal().tolist(), nis)
         if not math.isfinite(nis) or (gate > 0.0 and nis > gate):
             return result
+        # P - K S Kᵀ (= P - PHᵀ S⁻¹ HP): the Joseph form's value for the optimal gain, in
+        # half its products; symmetrised, as the products' rounding need not be.
         K = np.dot(PHt, Sinv)
         self.x = self.x + np.dot(K, innov)
-        IKH = self.I - np.dot(K, H)
-        P = np.dot(np.dot(IKH, P), IKH.T) + np.dot(np.dot(K, R), K.T)
+        P = P - np.dot(K, PHt.T)
         self.P = 0.5 * (P + P.T)
         result.accepted = True
         return result
 
     def _fuse_one(self, z: float, H: FloatArray, r: float, gate: float) -> Fused:
         """:meth:`fuse` of a single value: the innovation, its variance and the test in
-        scalars, the gain a column divided by the variance (no inverse, half the numpy calls;
-        most sources measure one value). Equal to the general path to rounding."""
+        scalars, and the covariance less one outer product (no inverse; most sources measure
+        one value). Equal to the general path to rounding."""
         P = self.P
-        PHt = np.dot(P, H.T)
-        innov = z - float(np.dot(H, self.x)[0])
-        s = float(np.dot(H, PHt)[0, 0]) + r
-        if s == 0.0:
+        h = H[0]
+        PHt = np.dot(P, h)
+        innov = z - float(np.dot(h, self.x))
+        s = float(np.dot(h, PHt)) + r
+        if s <= 0.0:
             return Fused(False, [innov], [s], math.inf)
         nis = innov * innov / s
         result = Fused(False, [innov], [s], nis)
         if not math.isfinite(nis) or (gate > 0.0 and nis > gate):
             return result
-        K = PHt / s
-        self.x = self.x + K[:, 0] * innov
-        IKH = self.I - np.dot(K, H)
-        P = np.dot(np.dot(IKH, P), IKH.T) + np.dot(K * r, K.T)
-        self.P = 0.5 * (P + P.T)
+        self.x = self.x + PHt * (innov / s)
+        # P - PHᵀ HP / s as u uᵀ with u = PHᵀ/√s: symmetric to the bit (u_i u_j = u_j u_i).
+        u = PHt / math.sqrt(s)
+        self.P = P - np.outer(u, u)
         result.accepted = True
         return result
 
