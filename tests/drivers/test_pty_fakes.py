@@ -265,6 +265,49 @@ def test_wheel_reader_on_a_virtual_bus(streams: Streams) -> None:
     np.testing.assert_allclose([s.left_rad_s for s in out[1:]], want, rtol=0.05, atol=0.05)
 
 
+def test_wheel_reader_dates_a_stall_backlog_by_the_counter(streams: Streams) -> None:
+    """The wheel node sends at 100 Hz on its own schedule while the reader stops reading for
+    2.3 s (longer than the clock's window), then drains the bus 30 frames a read, as a
+    serial adapter's chunks come: every stamp stays on the schedule. The reader of before
+    stamped the backlog as it arrived, seconds late."""
+    import threading
+
+    import can
+
+    channel = f"aided-ins-stall-{os.getpid()}"
+    reader = WheelReader("virtual", channel, max_batch=30)  # a burst drained in small reads
+    sender = can.Bus(interface="virtual", channel=channel)
+    fake = FakeWheels(streams.ticks)
+    frames = fake.frames(0, 700)
+    stop = threading.Event()
+    t0 = time.monotonic() + 0.2
+
+    def send() -> None:
+        for k, (fid, ext, data) in enumerate(frames):
+            if stop.wait(max(0.0, t0 + k / 100.0 - time.monotonic())):
+                return
+            sender.send(can.Message(arbitration_id=fid, data=data, is_extended_id=ext))
+
+    thread = threading.Thread(target=send, daemon=True)
+    try:
+        assert reader.read(0.01) == []  # opens the bus
+        thread.start()
+        out = collect(reader.read, 2.7)
+        time.sleep(2.3)  # the host stalls; the bus queues the frames
+        out += collect(reader.read, 2.4)
+    finally:
+        stop.set()
+        thread.join(2.0)
+        sender.shutdown()
+        reader.close()
+    assert len(out) == len(frames)
+    late = np.array([s.t for s in out]) - (t0 + np.arange(len(out)) / 100.0)
+    # The schedule's own lateness on a busy machine is the floor; after the first second
+    # (the clock has seen its least-delayed frames) stamps stay within 20 ms of it.
+    late = late[100:] - late[100:].min()
+    assert late.max() < 0.02, f"stamps up to {late.max():.3f} s after the node's schedule"
+
+
 def test_socketcan_vcan() -> None:
     try:
         s = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
