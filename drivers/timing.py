@@ -86,8 +86,9 @@ class CounterClock:
         a = np.array(self._anchors, dtype=np.float64)
         if a.shape[0] < 2 * self.RATE_STRETCHES or a[-1, 0] - a[0, 0] < 2.0:
             return
-        # The least-delayed anchor of each stretch of the window (by index), then the median
-        # of the slopes between them (index per host second).
+        # The least-delayed anchor of each of RATE_STRETCHES runs of consecutive anchors, then
+        # the median of the slopes between those a quarter of the window or more apart (index
+        # per host second).
         h, i = a[:, 0] - a[0, 0], a[:, 1] - a[0, 1]
         delay = h - i / self.rate_hz
         low = [int(k[np.argmin(delay[k])])
