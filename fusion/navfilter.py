@@ -498,23 +498,26 @@ class NavFilter:
         return roll, pitch, (fp.accel_bias ** 2 + accel_std ** 2
                              + fp.accel_vibration ** 2 * fp.imu_rate_hz / n) / nav.g ** 2
 
-    def _velocity_from_wheels(self, t: float) -> None:
-        """The INS velocity from the last wheel speed (when the wheels are fresh), known to
-        the wheels' noise and scale."""
-        if t - self.last_wheel_t > self.config.yaw_stale_s:
+    def _velocity_from_wheels(self, t: float, speed_mps: float | None = None,
+                              speed_var: float = 0.0) -> None:
+        """The INS velocity from the last wheel speed (when the wheels are fresh), or from
+        ``speed_mps`` of variance ``speed_var`` (the wheels just after an outage), known to the
+        wheels' noise and scale."""
+        if speed_mps is None and t - self.last_wheel_t > self.config.yaw_stale_s:
             return
         nav, fp = self.nav, self.fp
         fx, fy, fz = lever_m(self.config.vehicle)
         wx, wy, wz = self.wb
         # The median of the last samples: one odd sample must not become the velocity.
-        speed = float(np.median(self._speeds)) if self._speeds else self._last_speed
+        speed = (speed_mps if speed_mps is not None else
+                 float(np.median(self._speeds)) if self._speeds else self._last_speed)
         body = imu_velocity(speed, wx, wy, wz, fx, fy, fz)
         c = nav.dcm()
         nav.vn = c[0] * body[0] + c[1] * body[1] + c[2] * body[2]
         nav.ve = c[3] * body[0] + c[4] * body[1] + c[5] * body[2]
         nav.vd = c[6] * body[0] + c[7] * body[1] + c[8] * body[2]
         cm = np.array(c).reshape(3, 3)
-        rb = np.diag([fp.wheel_speed_std ** 2 + (fp.wheel_scale_std * speed) ** 2,
+        rb = np.diag([fp.wheel_speed_std ** 2 + (fp.wheel_scale_std * speed) ** 2 + speed_var,
                       fp.nhc_lateral_std ** 2, fp.nhc_vertical_std ** 2])
         P = self.ekf.P
         P[V0:V0 + 3, :] = 0.0
@@ -563,7 +566,20 @@ class NavFilter:
                 self.last_wheel_t = t
                 self._last_speed = speed
                 self._speeds.append(speed)  # the velocity after the outage is these speeds
-        # No wheels (no KVH): on at the INS's last speed (yaw rate), the seed.
+        # None inside the outage: the speed and yaw rate just after it, from the lookahead (the
+        # wheels' fitted speed at its end, the IMU's mean z rate), so the dead reckoning
+        # crosses the outage at the mean of both sides, as it crosses a hole. Without them, on
+        # at the INS's last speed (yaw rate), the seed.
+        speed_after: tuple[float, float] | None = None
+        if speed is None and len(wheels_after) >= 3:
+            v_last, accel, accel_std = fit_speed(
+                [t for t, _ in wheels_after], [w * r * (1.0 + self.scale) for _, w in wheels_after])
+            span = wheels_after[-1][0] - t_end
+            speed_after = (v_last - accel * span, (accel_std * span) ** 2)
+            dr.speed(t_end, speed_after[0])
+        rate_after = not kvh_seen and len(imu_after) == 7
+        if rate_after:
+            dr.yaw_rate(t_end, imu_after[6] - self.bg[2])
         dr.until(t_end)
         north, east, down = dr.north_m, dr.east_m, dr.down_m
         nav.moved_to(nav.lat + north / (nav.rm + nav.h),
@@ -573,15 +589,17 @@ class NavFilter:
             yaw_now = nav.euler()[2]
             nav.qw, nav.qx, nav.qy, nav.qz = euler_quat(levelled[0], levelled[1], yaw_now)
         # What the dead reckoning cannot know grows the covariance.
+        rate_known = kvh_seen or rate_after
         heading_var = self._heading_var() + (fp.kvh_arw ** 2 * gap + (fp.kvh_bias * gap) ** 2
-                                             if kvh_seen else (fp.max_accel * gap) ** 2)
+                                             if rate_known else (fp.max_accel * gap) ** 2)
         # Holes in the aiding streams (a stalled host or link): what the speed may have done
         # inside them at the vehicle's acceleration bound, the yaw rate as a random walk.
         rh, sh = dr.rate_holes, dr.speed_holes
         hole_heading_var = (_YAW_RATE_WALK ** 2 * rh.length_sum / 3.0 + rh.jump_var
-                            if kvh_seen else 0.0)
+                            if rate_known else 0.0)
+        speed_known = speed is not None or speed_after is not None
         hole_along_var = ((fp.max_accel / 4.0) ** 2 * sh.length_sum + sh.jump_var
-                          if speed is not None else 0.0)
+                          if speed_known else 0.0)
         heading_var += hole_heading_var
         # Roll and pitch are not carried over the outage: the road's grade and bank change
         # under the truck meanwhile, at its last roll and pitch rates at least, and by what
@@ -598,7 +616,7 @@ class NavFilter:
                                (0.5 * (levelled[1] - pitch)) ** 2
                                + (0.5 * (levelled[0] - roll0)) ** 2)
         pos = dr.variance(fp.wheel_scale_std, math.sqrt(heading_var), math.sqrt(path_var))
-        blind = (0.5 * fp.max_accel * gap * gap) ** 2 if speed is None else hole_along_var
+        blind = (0.5 * fp.max_accel * gap * gap) ** 2 if not speed_known else hole_along_var
         # The outage breaks what tied position, velocity and attitude to each other and to
         # the biases: each is known afresh, the biases' own block kept.
         P = ekf.P
@@ -627,7 +645,10 @@ class NavFilter:
         # the last of them (the whole outage without wheels, the end of a hole).
         if speed is not None:
             self._velocity_from_wheels(t_end)
-        since = gap if speed is None else t_end - self.last_wheel_t
+        elif speed_after is not None:
+            self._velocity_from_wheels(t_end, *speed_after)
+        since = (t_end - self.last_wheel_t if speed is not None else
+                 0.0 if speed_after is not None else gap)
         if since > HOLE_S:
             for i in range(3):
                 ekf.inflate(V0 + i, (fp.max_accel * since) ** 2)
@@ -640,8 +661,9 @@ class NavFilter:
             s.rejected_since = math.inf
         for seen in self._rejected.values():
             seen.clear()
-        if hole_heading_var > 0.0:
-            # The KVH's integral crossed the hole its own way: it starts again from the
+        if hole_heading_var > 0.0 or not kvh_seen:
+            # The KVH's integral crossed the hole (or the whole outage) its own way, from the
+            # samples either side of it, unknown to its error state: it starts again from the
             # heading the dead reckoning carried across.
             self._reanchor_kvh()
         self._monitor_reference(t_end)  # its window cannot span the outage

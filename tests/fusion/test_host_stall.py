@@ -38,6 +38,26 @@ def test_an_outage_with_holes_in_the_aiding_streams_stays_inside_3_sigma(seed: i
     assert min(inside.values()) >= 0.99, inside
 
 
+@pytest.mark.parametrize(("seed", "start_s", "length_s"), [(1, 120.0, 2.0), (1, 200.0, 4.0)])
+def test_an_outage_of_every_stream_at_once_stays_inside_3_sigma(seed: int, start_s: float,
+                                                                length_s: float) -> None:
+    """Nothing at all for 2-4 s while driving (the whole host stalled and its buffers were
+    dropped). The bridge used to extrapolate the last yaw rate with a heading sigma of 12 rad
+    and leave the KVH's integral to cross the outage on its own; the first updates after it
+    drew the heading sigma down to 0.3 deg while it was 8.6 deg off, its heading 31 % (61 %)
+    of the time inside 3 sigma. Now the outage is crossed at the mean of the speed and yaw
+    rate either side of it (the lookahead's wheels and IMU), as a hole is."""
+    ds = simulate("ntu-loop", seed).dataset
+    end = start_s + length_s
+    ds = dataclasses.replace(ds, imu=_without(ds.imu, start_s, end),
+                             yaw_gyro=_without(ds.yaw_gyro, start_s, end),
+                             wheels=_without(ds.wheels, start_s, end))
+    poses, pipe = replay(ds, PipelineConfig.from_meta(ds.meta, "extended"))
+    assert pipe.counters.gaps_bridged == 1
+    inside = consistency(poses, ds.truth)
+    assert min(inside.values()) >= 0.99, inside
+
+
 def test_dead_reckoning_crosses_a_hole_at_the_mean_and_counts_it() -> None:
     dr = DeadReckoning(0.0, 0.0, 0.0)
     dr.seed(10.0, 0.0)
