@@ -670,9 +670,12 @@ class NavFilter:
         self.counters.resets += 1
         self.counters.gaps_bridged += 1
         self.corrected = self.cov_changed = self.jumped = True
-        log.warning("IMU outage of %.2f s bridged by dead reckoning (%s)", gap,
-                    ", ".join(n for n, seen in (("wheels", speed is not None), ("KVH", kvh_seen))
-                              if seen) or "no aids: extrapolated")
+        aids = ", ".join(n for n, seen in (("wheels", speed is not None), ("KVH", kvh_seen))
+                         if seen)
+        if not aids:
+            aids = ("no aids inside: crossed to the wheels and IMU after it"
+                    if speed_after is not None and rate_after else "no aids: extrapolated")
+        log.warning("IMU outage of %.2f s bridged by dead reckoning (%s)", gap, aids)
 
 
 def _robust_slope(seen: list[tuple[float, float, float]]) -> float:
