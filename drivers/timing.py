@@ -142,10 +142,15 @@ class CounterClock:
                 if above is None:
                     above = self._above = (host_t, last)
                 # ...unless the rise holds for a window of both clocks: then samples were lost
-                # (a counter-less device's line count fell short), and the rise is the device's.
+                # (a counter-less device's line count fell short, a small counter wrapped
+                # over them), and the rise is the device's. The receipts before it pair other
+                # indices with host time: a rate fitted across it came out 3-19 % slow.
                 if (host_t - above[0] < self.window_s
                         or last - above[1] < self.window_s * rate):
                     offset = cap
+                else:
+                    anchors.clear()
+                    anchors.append((host_t, last))
         self._pin = (last, offset + last / rate)
         floor = self._last_t
         # never earlier than what was already published: time stamps are monotonic per device

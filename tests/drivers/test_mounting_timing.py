@@ -162,15 +162,19 @@ def test_counter_clock_dates_a_stalled_hosts_backlog_by_the_counter(learn: bool)
 def test_counter_clock_follows_samples_lost_in_a_stall() -> None:
     """A counter-less device (the KVH's line count) that loses 40 lines in each stall: the
     offset's capped rise gives way once the lateness holds for a window, and the stamps are
-    back on the device's time (within a few ms) from 3 s after each stall on."""
+    back on the device's time (within a few ms) from 3 s after each stall on. The learnt rate
+    stays on the true one: fitted across the loss, it was 3 % slow."""
     stalls = [(30.0, 1.9), (45.0, 5.0)]
     clock = CounterClock(100.0, learn_rate=True)
-    errors = []
+    errors, rates = [], []
     for idx, host, true_t in _stalled_reads(100.3, stalls, 70.0, 8, lost=40):
         got = np.array(clock.stamp(idx, host))
+        if true_t[0] > 525.0:
+            rates.append(clock.rate_hz)
         after = [true_t[0] - 500.0 - (s + d) for s, d in stalls]
         if true_t[0] > 525.0 and not any(-d - 0.1 < a < 3.0 for a, (_, d) in zip(after, stalls,
                                                                               strict=True)):
             errors.extend(got - true_t)
     spread = np.array(errors) - np.median(errors)
     assert np.max(np.abs(spread)) < 5e-3, (spread.min(), spread.max())
+    assert np.max(np.abs(np.array(rates) / 100.3 - 1.0)) < 1e-3, (min(rates), max(rates))
