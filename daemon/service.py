@@ -272,8 +272,8 @@ class Service:
         compiled = fusion.compiled_modules()
         if compiled:
             log.info("fusion hot path compiled: %s", ", ".join(compiled))
-        else:  # correct, but about twice the CPU: say so
-            log.warning("fusion runs uncompiled (no mypyc build): install with pip to compile")
+        else:  # correct, but about twice the CPU: say so (fusion's own warning says why)
+            log.warning("fusion runs uncompiled (about twice the CPU): a pip install compiles it")
 
     def _spawn(self, name: str, target: Callable[..., None], *args: Any) -> None:
         def run(*a: Any) -> None:
