@@ -479,17 +479,25 @@ class NavFilter:
         self.corrected = self.cov_changed = self.jumped = True
         log.warning("filter reset: %s; velocity from the wheels, heading from the KVH", why)
 
-    def _level_after(self, imu_after: list[float], wheels_after: list[tuple[float, float]]
+    def _speed_after(self, wheels_after: list[tuple[float, float]]
                      ) -> tuple[float, float, float] | None:
-        """Roll, pitch from the mean specific force less the wheels' acceleration over the
-        samples after an outage (the in-motion levelling of :mod:`fusion.start`), and the tilt
-        variance they leave; None when there are too few samples to do it."""
-        if len(imu_after) < 7 or len(wheels_after) < 3:
+        """The wheels' speed fit over the samples after an outage (:func:`fusion.start.fit_speed`:
+        speed at the last, slope, slope sigma); None with fewer than three."""
+        if len(wheels_after) < 3:
+            return None
+        r = self.config.vehicle.wheel_radius_m * (1.0 + self.scale)
+        return fit_speed([t for t, _ in wheels_after], [w * r for _, w in wheels_after])
+
+    def _level_after(self, imu_after: list[float], fit: tuple[float, float, float] | None
+                     ) -> tuple[float, float, float] | None:
+        """Roll, pitch from the mean specific force less the wheels' acceleration (``fit``, of
+        :meth:`_speed_after`) over the samples after an outage (the in-motion levelling of
+        :mod:`fusion.start`), and the tilt variance they leave; None when there are too few
+        samples to do it."""
+        if len(imu_after) < 7 or fit is None:
             return None
         nav, fp = self.nav, self.fp
-        r = self.config.vehicle.wheel_radius_m * (1.0 + self.scale)
-        speed, accel, accel_std = fit_speed([t for t, _ in wheels_after],
-                                            [w * r for _, w in wheels_after])
+        speed, accel, accel_std = fit
         _, fx, fy, fz, gx, gy, gz = imu_after
         ba, bg = self.ba, self.bg
         roll, pitch = level(fx - ba[0], fy - ba[1], fz - ba[2], gx - bg[0], gy - bg[1],
@@ -547,7 +555,8 @@ class NavFilter:
         # Roll and pitch again, in motion, from what follows the outage (the road's grade and
         # bank changed under the truck meanwhile); the dead reckoning then takes the pitch
         # from the one before to the one after.
-        levelled = self._level_after(imu_after, wheels_after)
+        fit_after = self._speed_after(wheels_after)
+        levelled = self._level_after(imu_after, fit_after)
         dr = DeadReckoning(self.tj, yaw, pitch,
                            None if levelled is None else (t_end, levelled[1]))
         dr.seed(math.sqrt(nav.vn * nav.vn + nav.ve * nav.ve + nav.vd * nav.vd), self.wb[2])
@@ -571,9 +580,8 @@ class NavFilter:
         # crosses the outage at the mean of both sides, as it crosses a hole. Without them, on
         # at the INS's last speed (yaw rate), the seed.
         speed_after: tuple[float, float] | None = None
-        if speed is None and len(wheels_after) >= 3:
-            v_last, accel, accel_std = fit_speed(
-                [t for t, _ in wheels_after], [w * r * (1.0 + self.scale) for _, w in wheels_after])
+        if speed is None and fit_after is not None:
+            v_last, accel, accel_std = fit_after
             span = wheels_after[-1][0] - t_end
             speed_after = (v_last - accel * span, (accel_std * span) ** 2)
             dr.speed(t_end, speed_after[0])
