@@ -214,8 +214,18 @@ class NavCore:
             state = NavState(getattr(self.pipeline, "state", NavState.INITIALIZING))
             if state is NavState.NAVIGATING and self.problems:
                 state = NavState.DEGRADED
+            elif state is NavState.DEGRADED and not self.problems:
+                self.problems = self._pipeline_problem()
             self.state = state
         return out
+
+    def _pipeline_problem(self) -> dict[str, str]:
+        """The pipeline's own judgement when the aiding streams are fine: samples arrive but
+        none could be fused, or the heading was lost over an outage."""
+        reason = str(getattr(self.pipeline, "degraded_reason", ""))
+        if reason.startswith("heading unknown"):
+            return {"heading": "unknown since an outage"}
+        return {"aiding": "not fused"}
 
     def _publishable(self, estimates: list[Estimate]) -> list[Estimate]:
         out: list[Estimate] = []
@@ -225,8 +235,7 @@ class NavCore:
             if state is NavState.NAVIGATING and self.problems:
                 state = NavState.DEGRADED
             elif state is NavState.DEGRADED and not self.problems:
-                # The pipeline's own judgement: samples arrive but none could be fused.
-                self.problems = {"aiding": "not fused"}
+                self.problems = self._pipeline_problem()
             if state is not est.state:
                 est = replace(est, state=state)
             self.state = state

@@ -40,6 +40,7 @@ from fusion.pipeline_config import PipelineConfig
 from fusion.rotation import euler_quat, quat_mul
 from fusion.start import fit_speed, level
 from fusion.strapdown import Strapdown
+from fusion.unseen_heading import UnseenHeading
 
 log = logging.getLogger(__name__)
 
@@ -77,6 +78,7 @@ class NavFilter:
         self.kvh.start(kvh_heading_rad, t, float(ekf.P[A0 + 2, A0 + 2]))
         self.wheels = WheelWindow()
         self.sources = {name: AidSource(name) for name in SOURCES}
+        self.unseen = UnseenHeading()  # what outages did to the heading unknown to the KVH
         self.j = k
         self.tj = t
         self.t0 = t
@@ -598,7 +600,8 @@ class NavFilter:
             nav.qw, nav.qx, nav.qy, nav.qz = euler_quat(levelled[0], levelled[1], yaw_now)
         # What the dead reckoning cannot know grows the covariance.
         rate_known = kvh_seen or rate_after
-        heading_var = self._heading_var() + (fp.kvh_arw ** 2 * gap + (fp.kvh_bias * gap) ** 2
+        heading_var_before = self._heading_var()
+        heading_var = heading_var_before + (fp.kvh_arw ** 2 * gap + (fp.kvh_bias * gap) ** 2
                                              if rate_known else (fp.max_accel * gap) ** 2)
         # Holes in the aiding streams (a stalled host or link): what the speed may have done
         # inside them at the vehicle's acceleration bound, the yaw rate as a random walk.
@@ -609,6 +612,11 @@ class NavFilter:
         hole_along_var = ((fp.max_accel / 4.0) ** 2 * sh.length_sum + sh.jump_var
                           if speed_known else 0.0)
         heading_var += hole_heading_var
+        # The KVH's integral starts again after a hole or an outage it did not see: what the
+        # crossing added to the heading is then seen by no aid (fusion.unseen_heading), kept
+        # beside the filter and published, not put into the filter's heading.
+        unseen = hole_heading_var > 0.0 or not kvh_seen
+        filter_heading_var = heading_var_before if unseen else heading_var
         # Roll and pitch are not carried over the outage: the road's grade and bank change
         # under the truck meanwhile, at its last roll and pitch rates at least, and by what
         # an in-motion levelling could tell (the accelerometer bias and the vibration).
@@ -637,7 +645,7 @@ class NavFilter:
         old_tilt = 0.0 if levelled is not None else 1.0
         P[A0, A0] = old_tilt * nav_block[A0, A0] + tilt_var
         P[A0 + 1, A0 + 1] = old_tilt * nav_block[A0 + 1, A0 + 1] + tilt_var
-        P[A0 + 2, A0 + 2] = heading_var
+        P[A0 + 2, A0 + 2] = filter_heading_var
         if self.extended:
             # The heading came over the outage from the KVH, so its error is the KVH heading
             # state's (opposite sign) plus what the dead reckoning added on its own: written
@@ -647,7 +655,7 @@ class NavFilter:
             ek = P[EK, :].copy()
             P[A0 + 2, :] = -ek
             P[:, A0 + 2] = -ek
-            P[A0 + 2, A0 + 2] = max(heading_var, float(ek[EK]))
+            P[A0 + 2, A0 + 2] = max(filter_heading_var, float(ek[EK]))
             P.flat[:: ekf.n + 1] += ekf.Q * gap
         # The velocity from the last wheel speeds; as far as the truck can accelerate since
         # the last of them (the whole outage without wheels, the end of a hole).
@@ -669,11 +677,13 @@ class NavFilter:
             s.rejected_since = math.inf
         for seen in self._rejected.values():
             seen.clear()
-        if hole_heading_var > 0.0 or not kvh_seen:
+        if unseen:
             # The KVH's integral crossed the hole (or the whole outage) its own way, from the
             # samples either side of it, unknown to its error state: it starts again from the
             # heading the dead reckoning carried across.
             self._reanchor_kvh()
+            self.unseen.add(heading_var - heading_var_before, nav.lat, nav.lon,
+                            nav.rm + nav.h, nav.rn + nav.h)
         self._monitor_reference(t_end)  # its window cannot span the outage
         self.counters.resets += 1
         self.counters.gaps_bridged += 1

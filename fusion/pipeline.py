@@ -32,7 +32,7 @@ import math
 
 from fusion.counters import Counters
 from fusion.earth import LocalFrame
-from fusion.ekf import A0, EK, P0, ErrorStateEkf
+from fusion.ekf import A0, EK, P0, V0, ErrorStateEkf
 from fusion.floats import finite
 from fusion.horizon import YAW_GYRO, DelayedHorizon, Denoiser, PassThrough
 from fusion.mcra import Mcra
@@ -48,6 +48,9 @@ from fusion.strapdown import Strapdown
 log = logging.getLogger(__name__)
 
 _DEG = math.pi / 180.0
+# A heading no aid sees beyond this (one sigma) leaves the pose degraded until a set_pose:
+# 1° turns the track by 1.7 % of the distance driven, more than the filter's own error grows.
+UNSEEN_HEADING_DEGRADED_RAD = 1.0 * _DEG
 
 __all__ = ["Denoiser", "PassThrough", "Pipeline", "PipelineConfig", "make_denoiser"]
 
@@ -186,6 +189,15 @@ class Pipeline:
             return None
         pose = p.pose
         P = f.ekf.horizon(self._horizon_s)
+        if f.unseen.var_rad2 > 0.0:
+            # Not kept apart across a restart: added to the saved covariance's diagonal, where
+            # a restored filter's wheel updates can draw the heading's part down again (the
+            # file has no field for it yet).
+            var_n, var_e, var_vn, var_ve = f.unseen.variances(f.nav.lat, f.nav.lon,
+                                                              f.nav.vn, f.nav.ve)
+            for i, var in ((P0, var_n), (P0 + 1, var_e), (V0, var_vn), (V0 + 1, var_ve),
+                           (A0 + 2, f.unseen.var_rad2)):
+                P[i, i] += var
         stationary = f.sources["zupt"].last_accept_t >= f.tj - 1.0
         return SavedState(
             t=pose.t, utc=utc, mode=self.config.filter.mode, at_rest=stationary,
@@ -207,6 +219,12 @@ class Pipeline:
             self.initialiser.set_heading(heading_rad)
             return
         nav, ekf = f.nav, f.ekf
+        if f.unseen.var_rad2 > 0.0:
+            # The heading is known again; the track the unseen heading turned stays as far off.
+            var_n, var_e, _, _ = f.unseen.variances(nav.lat, nav.lon, nav.vn, nav.ve)
+            ekf.inflate(P0, var_n)
+            ekf.inflate(P0 + 1, var_e)
+            f.unseen.clear()
         d = math.remainder(heading_rad - nav.euler()[2], 2.0 * math.pi)
         nav.correct(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, d)
         # The vehicle moves along its body: its velocity turns with the heading.
@@ -248,6 +266,8 @@ class Pipeline:
         nav.moved_to(nav.lat + (0.0 if latitude_rad is None else latitude_rad - lat),
                      nav.lon + (0.0 if longitude_rad is None else longitude_rad - lon),
                      nav.h + (0.0 if height_m is None else height_m - h))
+        if latitude_rad is not None or longitude_rad is not None:
+            f.unseen.reanchor(nav.lat, nav.lon)
         var = self.config.filter.init_position_std ** 2
         for i, given in enumerate((latitude_rad, longitude_rad, height_m)):  # north, east, down
             if given is not None:
@@ -418,6 +438,8 @@ class Pipeline:
                 self.degraded_reason = "imu outage"
             elif f.tj - f.last_aid_t > self.config.degraded_after_s:
                 self.degraded_reason = "no velocity aiding fused"
+            elif f.unseen.var_rad2 > UNSEEN_HEADING_DEGRADED_RAD ** 2:
+                self.degraded_reason = "heading unknown since an outage (set_pose heals it)"
             else:
                 self.degraded_reason = ""
             self.state = NavState.DEGRADED if self.degraded_reason else NavState.NAVIGATING

@@ -39,6 +39,7 @@ from fusion.rotation import (
     rotvec_quat,
     sculling_dv,
 )
+from fusion.unseen_heading import UnseenHeading
 
 
 class _PreIntegral:
@@ -180,6 +181,7 @@ class OutputPredictor:
         # The newest raw sample's rate less the bias estimates (FRD, rad/s), and its sigma.
         self._wx = self._wy = self._wz = 0.0
         self._rate_std = 0.0
+        self._unseen = UnseenHeading()  # the filter's, from the first re-base
         self._imu_rate_hz = imu_rate_hz
         # An IMU outage inside the prediction: the raw sample after it carries its rates over
         # the whole outage, which the truck need not have kept. Until the filter (which bridges
@@ -286,6 +288,7 @@ class OutputPredictor:
             self._rate_std = math.sqrt(bias_var + fp.gyro_arw * fp.gyro_arw * self._imu_rate_hz)
             self._std_dirty = False
             self._std_t = filt.tj
+        self._unseen = filt.unseen
         b = self._base
         b.bw, b.bx, b.by, b.bz = bw, bx, by, bz
         b.m00, b.m01, b.m02, b.m10, b.m11, b.m12 = m00, m01, m02, m10, m11, m12
@@ -371,6 +374,15 @@ class OutputPredictor:
             s8 = math.sqrt(s[8] * s[8] + min(math.pi, a / speed * gap) ** 2)
         else:
             s2, s5, s8 = s[2], s[5], s[8]
+        lat, lon = b.lat + dn / b.rmh, b.lon + de / b.rnh_cos
+        un = self._unseen
+        if un.var_rad2 > 0.0:
+            # A heading no aid sees turns the published velocity and track with it, at
+            # their values now (fusion.unseen_heading).
+            var_n, var_e, var_vn, var_ve = un.variances(lat, lon, ovn, ove)
+            s0, s1 = math.sqrt(s0 * s0 + var_n), math.sqrt(s1 * s1 + var_e)
+            s3, s4 = math.sqrt(s3 * s3 + var_vn), math.sqrt(s4 * s4 + var_ve)
+            s8 = math.sqrt(s8 * s8 + un.var_rad2)
         n, e, down = pub.n, pub.e, pub.d
         new = Pose()
         new.t, new.north_m, new.east_m, new.down_m = t, n, e, down
@@ -380,8 +392,7 @@ class OutputPredictor:
         new.std_vn, new.std_ve, new.std_vd = s3, s4, s5
         new.std_roll_rad, new.std_pitch_rad, new.std_yaw_rad = s[6], s[7], s8
         new.qw, new.qx, new.qy, new.qz = qw, qx, qy, qz
-        new.latitude_rad = b.lat + dn / b.rmh
-        new.longitude_rad = b.lon + de / b.rnh_cos
+        new.latitude_rad, new.longitude_rad = lat, lon
         new.height_m = b.h - dd
         new.rate_x_rad_s, new.rate_y_rad_s, new.rate_z_rad_s = self._wx, self._wy, self._wz
         new.std_rate_rad_s = self._rate_std

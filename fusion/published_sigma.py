@@ -3,7 +3,8 @@
 The published pose is the delayed filter's state carried forward over the horizon by the raw
 IMU, so its covariance is the filter's carried forward over the same horizon (the bias
 uncertainty in particular grows into velocity and position), plus the running mean square of
-the predictor's own difference from the filter once the filter gets there.
+the predictor's own difference from the filter once the filter gets there. What a heading no
+aid sees adds (:mod:`fusion.unseen_heading`) the predictor adds at each pose.
 """
 
 from __future__ import annotations

@@ -142,3 +142,19 @@ def test_one_failed_fusion_step_pauses_the_watchdog_briefly() -> None:
     assert notifier.sent.count("WATCHDOG=1") == 1
     service._judge(t + 0.6)  # later, and a period since the last one: the watchdog resumes
     assert notifier.sent.count("WATCHDOG=1") == 2
+
+
+def test_a_heading_lost_over_an_outage_is_named_as_the_problem() -> None:
+    core = NavCore(_cfg(), make_pipeline(_cfg()))
+    trace = _run(core, 4.0)
+    assert trace[-1][1] is NavState.NAVIGATING
+    nav = core.pipeline.filter.nav
+    # What a bridge across a bend leaves (fusion.unseen_heading): 10° no aid sees.
+    core.pipeline.filter.unseen.add(math.radians(10.0) ** 2, nav.lat, nav.lon, nav.rm, nav.rn)
+    trace = _run(core, 0.5, t0=104.0)
+    assert trace[-1][1] is NavState.DEGRADED
+    assert trace[-1][2] == {"heading": "unknown since an outage"}
+    assert math.degrees(core.last_estimate.std_yaw_rad) > 10.0
+    core.pipeline.set_pose(0.0)
+    trace = _run(core, 0.5, t0=104.5)
+    assert trace[-1][1] is NavState.NAVIGATING and trace[-1][2] == {}

@@ -38,15 +38,21 @@ def test_an_outage_with_holes_in_the_aiding_streams_stays_inside_3_sigma(seed: i
     assert min(inside.values()) >= 0.99, inside
 
 
-@pytest.mark.parametrize(("seed", "start_s", "length_s"), [(1, 120.0, 2.0), (1, 200.0, 4.0)])
+@pytest.mark.parametrize(("seed", "start_s", "length_s"),
+                         [(1, 120.0, 2.0), (1, 200.0, 4.0), (0, 120.0, 4.0), (2, 120.0, 6.0)])
 def test_an_outage_of_every_stream_at_once_stays_inside_3_sigma(seed: int, start_s: float,
                                                                 length_s: float) -> None:
-    """Nothing at all for 2-4 s while driving (the whole host stalled and its buffers were
+    """Nothing at all for 2-6 s while driving (the whole host stalled and its buffers were
     dropped). The bridge used to extrapolate the last yaw rate with a heading sigma of 12 rad
     and leave the KVH's integral to cross the outage on its own; the first updates after it
     drew the heading sigma down to 0.3 deg while it was 8.6 deg off, its heading 31 % (61 %)
     of the time inside 3 sigma. Now the outage is crossed at the mean of the speed and yaw
-    rate either side of it (the lookahead's wheels and IMU), as a hole is."""
+    rate either side of it (the lookahead's wheels and IMU), as a hole is.
+
+    Across the S-bend at 120 s (4 and 6 s) that crossing is 12° and 38° off. Put into the
+    filter's heading, the first wheel updates drew its sigma from 26° to 0.5°: heading 28 %,
+    velocity 37 % of the time inside 3 sigma. The crossing's heading is now kept beside the
+    filter, as no aid can see it (fusion.unseen_heading), and the pose says it is degraded."""
     ds = simulate("ntu-loop", seed).dataset
     end = start_s + length_s
     ds = dataclasses.replace(ds, imu=_without(ds.imu, start_s, end),
@@ -56,6 +62,31 @@ def test_an_outage_of_every_stream_at_once_stays_inside_3_sigma(seed: int, start
     assert pipe.counters.gaps_bridged == 1
     inside = consistency(poses, ds.truth)
     assert min(inside.values()) >= 0.99, inside
+    unseen_deg = np.degrees(np.sqrt(pipe.filter.unseen.var_rad2))
+    assert unseen_deg > 1.0
+    assert pipe.degraded_reason.startswith("heading unknown since an outage"), (
+        pipe.degraded_reason, unseen_deg)
+
+
+def test_a_set_pose_heading_ends_the_unseen_heading_and_keeps_the_track_it_turned() -> None:
+    ds = simulate("ntu-loop", 1).dataset
+    ds = dataclasses.replace(ds, imu=_without(ds.imu, 120.0, 124.0),
+                             yaw_gyro=_without(ds.yaw_gyro, 120.0, 124.0),
+                             wheels=_without(ds.wheels, 120.0, 124.0))
+    short = dataclasses.replace(ds, imu=ds.imu[ds.imu[:, 0] < 180.0],
+                                yaw_gyro=ds.yaw_gyro[ds.yaw_gyro[:, 0] < 180.0],
+                                wheels=ds.wheels[ds.wheels[:, 0] < 180.0])
+    poses, pipe = replay(short, PipelineConfig.from_meta(ds.meta, "extended"))
+    f = pipe.filter
+    assert f.unseen.var_rad2 > 0.0
+    before = poses[-1]
+    true_yaw = np.radians(np.interp(pipe.filter.tj, ds.truth[:, 0], np.degrees(
+        np.unwrap(np.radians(ds.truth[:, 9])))))
+    pipe.set_pose(float(true_yaw))
+    assert f.unseen.var_rad2 == 0.0
+    P = f.ekf.P
+    # The north/east sigmas keep what the unseen heading had done to the track.
+    assert np.sqrt(P[0, 0] + P[1, 1]) >= 0.5 * np.hypot(before[10], before[11])
 
 
 def test_dead_reckoning_crosses_a_hole_at_the_mean_and_counts_it() -> None:
