@@ -43,6 +43,9 @@ class SavedState:
     left_ticks: int = -1
     right_ticks: int = -1
     tick_modulus: int = 0
+    # What outages left of the heading that no aid sees (fusion.unseen_heading), kept out of
+    # the covariance; absent from files written before it (read as none).
+    unseen_heading_var_rad2: float = 0.0
     kind: str = field(default=KIND)
     version: int = field(default=VERSION)
 
@@ -67,7 +70,7 @@ class SavedState:
         if obj.get("version") != VERSION:
             raise ValueError(f"version {obj.get('version')!r}, this build reads {VERSION}")
         names = {f for f in cls.__dataclass_fields__}
-        missing = sorted(names - set(obj))
+        missing = sorted(names - set(obj) - {"unseen_heading_var_rad2"})
         if missing:
             raise ValueError(f"missing {', '.join(missing)}")
         unknown = sorted(set(obj) - names)
@@ -123,6 +126,9 @@ class SavedState:
         ticks = (integer("left_ticks"), integer("right_ticks"), integer("tick_modulus"))
         if ticks[2] < 0 or (ticks[2] and not all(0 <= t < ticks[2] for t in ticks[:2])):
             raise ValueError("tick counters out of their modulus")
+        unseen = num("unseen_heading_var_rad2", obj.get("unseen_heading_var_rad2", 0.0))
+        if unseen < 0.0:
+            raise ValueError("unseen_heading_var_rad2 must not be negative")
         v = vec("velocity_ned_mps", 3)
         if math.sqrt(sum(x * x for x in v)) > 100.0:
             raise ValueError("velocity beyond any truck's")
@@ -136,7 +142,7 @@ class SavedState:
             kvh_bias_rad_s=num("kvh_bias_rad_s", obj["kvh_bias_rad_s"]),
             odometer_scale=scale, yaw_rate_rad_s=num("yaw_rate_rad_s", obj["yaw_rate_rad_s"]),
             covariance=P.tolist(), left_ticks=ticks[0], right_ticks=ticks[1],
-            tick_modulus=ticks[2])
+            tick_modulus=ticks[2], unseen_heading_var_rad2=unseen)
 
 
 def _three(v: tuple[float, ...]) -> tuple[float, float, float]:

@@ -190,13 +190,11 @@ class Pipeline:
         pose = p.pose
         P = f.ekf.horizon(self._horizon_s)
         if f.unseen.var_rad2 > 0.0:
-            # Not kept apart across a restart: added to the saved covariance's diagonal, where
-            # a restored filter's wheel updates can draw the heading's part down again (the
-            # file has no field for it yet).
+            # What the unseen heading did to the track and the velocity so far goes into the
+            # saved covariance; the heading's own part is saved apart, to stay unseen.
             var_n, var_e, var_vn, var_ve = f.unseen.variances(f.nav.lat, f.nav.lon,
                                                               f.nav.vn, f.nav.ve)
-            for i, var in ((P0, var_n), (P0 + 1, var_e), (V0, var_vn), (V0 + 1, var_ve),
-                           (A0 + 2, f.unseen.var_rad2)):
+            for i, var in ((P0, var_n), (P0 + 1, var_e), (V0, var_vn), (V0 + 1, var_ve)):
                 P[i, i] += var
         stationary = f.sources["zupt"].last_accept_t >= f.tj - 1.0
         return SavedState(
@@ -208,7 +206,8 @@ class Pipeline:
             accel_bias_mps2=(f.ba[0], f.ba[1], f.ba[2]), kvh_bias_rad_s=f.kvh.bias_rad_s,
             odometer_scale=f.scale, yaw_rate_rad_s=pose.rate_z_rad_s,
             covariance=(0.5 * (P + P.T)).tolist(), left_ticks=self._ticks[0],
-            right_ticks=self._ticks[1], tick_modulus=self._ticks[2])
+            right_ticks=self._ticks[1], tick_modulus=self._ticks[2],
+            unseen_heading_var_rad2=f.unseen.var_rad2)
 
     def set_pose(self, heading_rad: float) -> None:
         """Heading from a ``set_pose`` message: the initial heading before navigation starts; a
@@ -395,6 +394,10 @@ class Pipeline:
         self.filter = NavFilter(self.config, self.counters, s.nav, s.ekf, s.gyro_bias_rad_s,
                                 s.accel_bias_mps2, s.kvh_bias_rad_s, s.scale, s.kvh_heading_rad,
                                 k, t)
+        if s.unseen_heading_var_rad2 > 0.0:  # a restored state's, from where it starts
+            nav = s.nav
+            self.filter.unseen.add(s.unseen_heading_var_rad2, nav.lat, nav.lon,
+                                   nav.rm + nav.h, nav.rn + nav.h)
         self.horizon.start(t)
         self.predictor.start(k, t)
         self._rebase()

@@ -260,6 +260,7 @@ class StartState:
     kvh_heading_rad: float
     info: StartInfo
     alignment: AlignmentResult | None = None
+    unseen_heading_var_rad2: float = 0.0  # a restored state's (fusion.unseen_heading)
 
 
 def fit_speed(ts: list[float], vs: list[float]) -> tuple[float, float, float]:
@@ -640,7 +641,10 @@ class Initialiser:
         source = ("restored" if way_info == "restored-moving"
                   and self.heading_source != "set_pose" else self.heading_source)
         info = StartInfo(way_info, source, span_s=t - m.t0, speed_mps=v, age_s=age)
-        return StartState(nav, ekf, gyro_bias, accel_bias, kvh_bias, scale, yaw, info)
+        unseen = (prior.state.unseen_heading_var_rad2
+                  if prior is not None and source == "restored" else 0.0)
+        return StartState(nav, ekf, gyro_bias, accel_bias, kvh_bias, scale, yaw, info,
+                          unseen_heading_var_rad2=unseen)
 
     def _carry_prior(self, m: _Motion) -> tuple[tuple[float, float, float], float, list[float],
                                                 float] | None:
@@ -753,8 +757,10 @@ class Initialiser:
             for i in range(3):
                 ekf.decouple(P0 + i, fp.init_position_std ** 2)
         info = StartInfo("restored-parked", heading_source, age_s=prior.elapsed_s)
+        unseen = s.unseen_heading_var_rad2 if heading_source == "restored" else 0.0
         return StartState(nav, ekf, list(s.gyro_bias_rad_s), list(s.accel_bias_mps2),
-                          s.kvh_bias_rad_s, s.odometer_scale, quat_euler(*q)[2], info)
+                          s.kvh_bias_rad_s, s.odometer_scale, quat_euler(*q)[2], info,
+                          unseen_heading_var_rad2=unseen)
 
 
 def _wrap(d: int, mod: int) -> int:

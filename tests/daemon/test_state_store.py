@@ -107,6 +107,7 @@ def test_damaged_files_are_ignored_with_the_reason(tmp_path: Path, content: byte
     ("left_ticks", 70000, "modulus"),
     ("velocity_ned_mps", [200.0, 0.0, 0.0], "velocity"),
     ("odometer_scale", 3.0, "per cent"),
+    ("unseen_heading_var_rad2", -0.1, "negative"),
 ])
 def test_a_state_failing_its_own_checks_is_ignored(tmp_path: Path, key: str, value: object,
                                                    why: str) -> None:
@@ -128,3 +129,15 @@ def test_an_unwritable_directory_is_an_error_in_the_status_not_a_crash(tmp_path:
     assert not store.write(_state())
     assert store.error is not None and "cannot save" in store.error
     assert store.writes == 0
+
+
+def test_a_state_written_before_the_unseen_heading_reads_as_none_unseen(tmp_path: Path) -> None:
+    store = _store(tmp_path)
+    store.write(_state(unseen_heading_var_rad2=0.04))
+    path = tmp_path / "state" / FILE_NAME
+    obj = json.loads(path.read_text())
+    assert obj["state"]["unseen_heading_var_rad2"] == 0.04
+    del obj["state"]["unseen_heading_var_rad2"]
+    path.write_text(json.dumps(obj))
+    prior = _store(tmp_path).read("extended", now_t=1001.0, now_utc=1.8e9)
+    assert prior is not None and prior.state.unseen_heading_var_rad2 == 0.0

@@ -100,3 +100,24 @@ def test_dead_reckoning_crosses_a_hole_at_the_mean_and_counts_it() -> None:
     assert dr.speed_holes.jump_var == pytest.approx((0.5 * 4.0 * 4.0) ** 2)
     # The yaw rate was never sampled: a hole from the start to the end.
     assert dr.rate_holes.length_sum == pytest.approx(4.01 ** 3)
+
+
+def test_a_restart_on_the_road_keeps_the_unseen_heading() -> None:
+    """Killed at 150 s, 26 s after an outage across the bend left its heading 12° off: the saved
+    state keeps the unseen heading apart, and the restored filter publishes it again (folded
+    into the saved covariance, the first wheel updates would draw it down as before)."""
+    from fusion.sim_restart import replay_with_restart
+
+    sim = simulate("ntu-loop", 0)
+    ds = sim.dataset
+    ds = dataclasses.replace(ds, imu=_without(ds.imu, 120.0, 124.0),
+                             yaw_gyro=_without(ds.yaw_gyro, 120.0, 124.0),
+                             wheels=_without(ds.wheels, 120.0, 124.0))
+    sim = dataclasses.replace(sim, dataset=ds)
+    cfg = PipelineConfig.from_meta(ds.meta, "extended")
+    poses, first, second = replay_with_restart(sim, cfg, 150.0, 1.0)
+    assert second.start_info.way == "restored-moving"
+    assert second.filter.unseen.var_rad2 == pytest.approx(first.filter.unseen.var_rad2)
+    assert second.degraded_reason.startswith("heading unknown since an outage")
+    inside = consistency(poses[poses[:, 0] > 151.0], ds.truth)
+    assert min(inside.values()) >= 0.99, inside
