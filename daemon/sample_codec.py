@@ -79,30 +79,42 @@ SAMPLE_SCHEMAS: dict[str, dict[str, Any]] = {
 }
 
 
-def _out(x: float) -> float | str:
-    if math.isfinite(x):
-        return x
-    return "NaN" if math.isnan(x) else ("Infinity" if x > 0 else "-Infinity")
-
-
 def _in(x: float | str) -> float:
     return _NONFINITE[x] if isinstance(x, str) else float(x)
 
 
+_FLOAT_TEXT = float.__repr__  # what json.dumps writes for a float
+
+
+def _num(x: float) -> str:
+    """One float as :func:`json.dumps` writes it, a non-finite one as its string."""
+    x = float(x)
+    if x - x == 0.0:  # finite (inf - inf and NaN give NaN)
+        return _FLOAT_TEXT(x)
+    return '"NaN"' if x != x else ('"Infinity"' if x > 0.0 else '"-Infinity"')
+
+
+def _bool(x: object) -> str:
+    return "true" if x else "false"
+
+
 def sample_json(s: Sample) -> tuple[str, bytes]:
-    """(topic, JSON bytes) of one sample."""
+    """(topic, JSON bytes) of one sample: the bytes ``json.dumps`` writes for the object of
+    the sample's fields (compact separators), written out directly. The recorder encodes
+    every sample in the fusion thread, and the dict and the encoder took as long as fusing
+    (a fifth of the fusion thread's CPU on the bench)."""
     if isinstance(s, ImuSample):
-        obj: dict[str, Any] = {"t": _out(s.t), "ax": _out(s.ax), "ay": _out(s.ay),
-                               "az": _out(s.az), "gx": _out(s.gx), "gy": _out(s.gy),
-                               "gz": _out(s.gz), "status": s.status, "counter": s.counter}
+        text = (f'{{"t":{_num(s.t)},"ax":{_num(s.ax)},"ay":{_num(s.ay)},"az":{_num(s.az)},'
+                f'"gx":{_num(s.gx)},"gy":{_num(s.gy)},"gz":{_num(s.gz)},'
+                f'"status":{int(s.status)},"counter":{int(s.counter)}}}')
     elif isinstance(s, YawGyroSample):
-        obj = {"t": _out(s.t), "rate_rad_s": _out(s.rate_rad_s), "valid": bool(s.valid)}
+        text = f'{{"t":{_num(s.t)},"rate_rad_s":{_num(s.rate_rad_s)},"valid":{_bool(s.valid)}}}'
     else:
-        obj = {"t": _out(s.t), "left_rad_s": _out(s.left_rad_s),
-               "right_rad_s": _out(s.right_rad_s), "valid": bool(s.valid),
-               "left_ticks": s.left_ticks, "right_ticks": s.right_ticks,
-               "tick_modulus": s.tick_modulus}
-    return SAMPLE_TOPICS[type(s)], json.dumps(obj, separators=(",", ":")).encode()
+        text = (f'{{"t":{_num(s.t)},"left_rad_s":{_num(s.left_rad_s)},'
+                f'"right_rad_s":{_num(s.right_rad_s)},"valid":{_bool(s.valid)},'
+                f'"left_ticks":{int(s.left_ticks)},"right_ticks":{int(s.right_ticks)},'
+                f'"tick_modulus":{int(s.tick_modulus)}}}')
+    return SAMPLE_TOPICS[type(s)], text.encode()
 
 
 def decode_sample_json(topic: str, data: bytes) -> Sample:

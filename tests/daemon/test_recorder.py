@@ -142,6 +142,30 @@ def test_sample_records_are_exact(sample: ImuSample | YawGyroSample | WheelSampl
     assert decode_sample_json(*sample_json(sample)) == sample
 
 
+def _dumps_oracle(sample: ImuSample | YawGyroSample | WheelSample) -> bytes:
+    """The JSON the codec wrote before it wrote the text itself: json.dumps of the fields,
+    non-finite floats as their names."""
+    def out(x: object) -> object:
+        if isinstance(x, float) and not math.isfinite(x):
+            return "NaN" if math.isnan(x) else ("Infinity" if x > 0 else "-Infinity")
+        return x
+    obj = {f: out(getattr(sample, f)) for f in sample.__dataclass_fields__}
+    return json.dumps(obj, separators=(",", ":")).encode()
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.one_of(
+    st.builds(ImuSample, st.floats(), st.floats(), st.floats(), st.floats(), st.floats(),
+              st.floats(), st.floats(), st.integers(0, 255), st.integers(-1, 2**40)),
+    st.builds(YawGyroSample, st.floats(), st.floats(), st.booleans()),
+    st.builds(WheelSample, st.floats(), st.floats(), st.floats(), st.booleans(),
+              st.integers(-1, 2**16), st.integers(-1, 2**16), st.integers(0, 2**16)),
+))
+def test_sample_json_is_the_bytes_json_dumps_writes(
+        sample: ImuSample | YawGyroSample | WheelSample) -> None:
+    assert sample_json(sample)[1] == _dumps_oracle(sample)
+
+
 def test_sample_nan_survives() -> None:
     back = decode_sample(encode_sample(YawGyroSample(1.0, math.nan, False)))
     assert isinstance(back, YawGyroSample) and math.isnan(back.rate_rad_s) and not back.valid
