@@ -154,6 +154,9 @@ class Pipeline:
             "mcra": self.config.mcra,
             "delay_s": self._horizon_s,
             "filter_lag_s": (self._last_t - f.tj) if f is not None else None,
+            # The heading outages left that no aid sees (fusion.unseen_heading), one sigma.
+            "unseen_heading_std_deg": (math.degrees(math.sqrt(f.unseen.var_rad2))
+                                       if f is not None else None),
             "start": self.start_info.as_dict() if f is not None else {
                 "way": "", "words": self._waiting_words(),
                 "notes": list(self.initialiser.notes)},

@@ -64,6 +64,7 @@ def test_an_outage_of_every_stream_at_once_stays_inside_3_sigma(seed: int, start
     assert min(inside.values()) >= 0.99, inside
     unseen_deg = np.degrees(np.sqrt(pipe.filter.unseen.var_rad2))
     assert unseen_deg > 1.0
+    assert pipe.status()["unseen_heading_std_deg"] == pytest.approx(unseen_deg)
     assert pipe.degraded_reason.startswith("heading unknown since an outage"), (
         pipe.degraded_reason, unseen_deg)
 
