@@ -248,6 +248,11 @@ class Service:
                                       "fusion_sha1": code_fingerprint()},
                                      prefix=z.prefix, time_scale=self.opts.time_scale.factor,
                                      utc_offset_ns=round(self._utc_offset * 1e9))
+        if self.recorder is not None or self.foxglove is not None:
+            # The Foxglove messages of each pose, imported now rather than by the first pose
+            # in the fusion thread: 6-8 ms here, and that pose was up to 21 ms late on the
+            # bench (the old build's worst was 3 ms).
+            import foxglove.messages  # noqa: F401
         rec = self.recorder
         raw_sink = (lambda name, t, data: rec.raw(name, round(t * 1e9), data)) if rec else None
         can_sink = ((lambda t, aid, data: rec.can(round(t * 1e9), aid, data))
