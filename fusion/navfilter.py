@@ -682,8 +682,7 @@ class NavFilter:
             # samples either side of it, unknown to its error state: it starts again from the
             # heading the dead reckoning carried across.
             self._reanchor_kvh()
-            self.unseen.add(heading_var - heading_var_before, nav.lat, nav.lon,
-                            nav.rm + nav.h, nav.rn + nav.h)
+            self.unseen.add(heading_var - heading_var_before, nav.lat, nav.lon, nav.h)
         self._monitor_reference(t_end)  # its window cannot span the outage
         self.counters.resets += 1
         self.counters.gaps_bridged += 1

@@ -195,8 +195,9 @@ class Pipeline:
         if f.unseen.var_rad2 > 0.0:
             # What the unseen heading did to the track and the velocity so far goes into the
             # saved covariance; the heading's own part is saved apart, to stay unseen.
-            var_n, var_e, var_vn, var_ve = f.unseen.variances(f.nav.lat, f.nav.lon,
-                                                              f.nav.vn, f.nav.ve)
+            nav = f.nav
+            var_n, var_e, var_vn, var_ve = f.unseen.variances(nav.lat, nav.lon, nav.h,
+                                                              nav.vn, nav.ve)
             for i, var in ((P0, var_n), (P0 + 1, var_e), (V0, var_vn), (V0 + 1, var_ve)):
                 P[i, i] += var
         stationary = f.sources["zupt"].last_accept_t >= f.tj - 1.0
@@ -223,7 +224,7 @@ class Pipeline:
         nav, ekf = f.nav, f.ekf
         if f.unseen.var_rad2 > 0.0:
             # The heading is known again; the track the unseen heading turned stays as far off.
-            var_n, var_e, _, _ = f.unseen.variances(nav.lat, nav.lon, nav.vn, nav.ve)
+            var_n, var_e, _, _ = f.unseen.variances(nav.lat, nav.lon, nav.h, nav.vn, nav.ve)
             ekf.inflate(P0, var_n)
             ekf.inflate(P0 + 1, var_e)
             f.unseen.clear()
@@ -269,7 +270,7 @@ class Pipeline:
                      nav.lon + (0.0 if longitude_rad is None else longitude_rad - lon),
                      nav.h + (0.0 if height_m is None else height_m - h))
         if latitude_rad is not None or longitude_rad is not None:
-            f.unseen.reanchor(nav.lat, nav.lon)
+            f.unseen.reanchor(nav.lat, nav.lon, nav.h)
         var = self.config.filter.init_position_std ** 2
         for i, given in enumerate((latitude_rad, longitude_rad, height_m)):  # north, east, down
             if given is not None:
@@ -398,9 +399,7 @@ class Pipeline:
                                 s.accel_bias_mps2, s.kvh_bias_rad_s, s.scale, s.kvh_heading_rad,
                                 k, t)
         if s.unseen_heading_var_rad2 > 0.0:  # a restored state's, from where it starts
-            nav = s.nav
-            self.filter.unseen.add(s.unseen_heading_var_rad2, nav.lat, nav.lon,
-                                   nav.rm + nav.h, nav.rn + nav.h)
+            self.filter.unseen.add(s.unseen_heading_var_rad2, s.nav.lat, s.nav.lon, s.nav.h)
         self.horizon.start(t)
         self.predictor.start(k, t)
         self._rebase()

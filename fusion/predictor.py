@@ -374,12 +374,12 @@ class OutputPredictor:
             s8 = math.sqrt(s[8] * s[8] + min(math.pi, a / speed * gap) ** 2)
         else:
             s2, s5, s8 = s[2], s[5], s[8]
-        lat, lon = b.lat + dn / b.rmh, b.lon + de / b.rnh_cos
+        lat, lon, height = b.lat + dn / b.rmh, b.lon + de / b.rnh_cos, b.h - dd
         un = self._unseen
         if un.var_rad2 > 0.0:
             # A heading no aid sees turns the published velocity and track with it, at
             # their values now (fusion.unseen_heading).
-            var_n, var_e, var_vn, var_ve = un.variances(lat, lon, ovn, ove)
+            var_n, var_e, var_vn, var_ve = un.variances(lat, lon, height, ovn, ove)
             s0, s1 = math.sqrt(s0 * s0 + var_n), math.sqrt(s1 * s1 + var_e)
             s3, s4 = math.sqrt(s3 * s3 + var_vn), math.sqrt(s4 * s4 + var_ve)
             s8 = math.sqrt(s8 * s8 + un.var_rad2)
@@ -393,7 +393,7 @@ class OutputPredictor:
         new.std_roll_rad, new.std_pitch_rad, new.std_yaw_rad = s[6], s[7], s8
         new.qw, new.qx, new.qy, new.qz = qw, qx, qy, qz
         new.latitude_rad, new.longitude_rad = lat, lon
-        new.height_m = b.h - dd
+        new.height_m = height
         new.rate_x_rad_s, new.rate_y_rad_s, new.rate_z_rad_s = self._wx, self._wy, self._wz
         new.std_rate_rad_s = self._rate_std
         if not new.is_finite():

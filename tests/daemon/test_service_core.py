@@ -150,7 +150,7 @@ def test_a_heading_lost_over_an_outage_is_named_as_the_problem() -> None:
     assert trace[-1][1] is NavState.NAVIGATING
     nav = core.pipeline.filter.nav
     # What a bridge across a bend leaves (fusion.unseen_heading): 10° no aid sees.
-    core.pipeline.filter.unseen.add(math.radians(10.0) ** 2, nav.lat, nav.lon, nav.rm, nav.rn)
+    core.pipeline.filter.unseen.add(math.radians(10.0) ** 2, nav.lat, nav.lon, nav.h)
     trace = _run(core, 0.5, t0=104.0)
     assert trace[-1][1] is NavState.DEGRADED
     assert trace[-1][2] == {"heading": "unknown since an outage"}
