@@ -10,8 +10,10 @@ which is also the recording's log time of the pose.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
+from types import ModuleType
 from typing import TYPE_CHECKING
 
 from daemon.channels import FRAMES, LOCATION, POSE_IN_FRAME
@@ -22,6 +24,15 @@ from fusion.measurements import Estimate
 
 if TYPE_CHECKING:
     from daemon.config import Config
+
+
+@functools.cache
+def _foxglove_messages() -> ModuleType:
+    """The Foxglove SDK's messages, imported when first asked for (a daemon that neither records
+    nor shows the truck live never loads the SDK), then one lookup per pose, not an import."""
+    import foxglove.messages
+
+    return foxglove.messages
 
 
 @dataclass(slots=True)
@@ -55,33 +66,26 @@ class PoseOutputs:
         of the fusion thread per pose that nobody would read). The frames are kept either
         way, so they are right when asked for."""
         stamp_s = est.t + utc_offset_s
-        odom_from_base = self.keeper.update(est, corrections)
+        pose = map_from_base(est)  # map <- base_link, made once for every form
+        odom_from_base = self.keeper.update(est, corrections, pose)
         map_from_odom = self.keeper.map_from_odom
         n = self.names
         forms = PoseForms(json=encode_pose(est, seq, utc_offset_s, self.frame, start), odometry=b"",
                           tf=b"", stamp_ns=round(stamp_s * 1e9))
         if ros:
-            forms.odometry = odometry_cdr(est, stamp_s, odom_from_base, map_from_odom, n)
+            forms.odometry = odometry_cdr(est, stamp_s, odom_from_base, map_from_odom, n, pose)
             forms.tf = tf_message_cdr(stamp_s, [(n.map, n.odom, map_from_odom),
                                                 (n.odom, n.base, odom_from_base)])
         if foxglove:
-            forms.foxglove = self._foxglove(est, forms.stamp_ns, odom_from_base, map_from_odom)
+            forms.foxglove = self._foxglove(est, forms.stamp_ns, pose, odom_from_base,
+                                            map_from_odom)
         return forms
 
-    def _foxglove(self, est: Estimate, stamp_ns: int, odom_from_base: Transform,
-                  map_from_odom: Transform) -> list[tuple[str, bytes]]:
-        from foxglove.messages import (
-            FrameTransform,
-            LocationFix,
-            LocationFixPositionCovarianceType,
-            Pose,
-            PoseInFrame,
-            Quaternion,
-            Timestamp,
-            Vector3,
-        )
-
-        ts = Timestamp(stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000)
+    def _foxglove(self, est: Estimate, stamp_ns: int, pose: Transform,
+                  odom_from_base: Transform, map_from_odom: Transform) -> list[tuple[str, bytes]]:
+        fm = _foxglove_messages()
+        FrameTransform, Quaternion, Vector3 = fm.FrameTransform, fm.Quaternion, fm.Vector3
+        ts = fm.Timestamp(stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000)
         n = self.names
 
         def transform(parent: str, child: str, t: Transform) -> bytes:
@@ -90,21 +94,20 @@ class PoseOutputs:
                 translation=Vector3(x=t.tx, y=t.ty, z=t.tz),
                 rotation=Quaternion(x=t.qx, y=t.qy, z=t.qz, w=t.qw)).encode()
 
-        pose = map_from_base(est)
         out = [
-            (POSE_IN_FRAME, PoseInFrame(
+            (POSE_IN_FRAME, fm.PoseInFrame(
                 timestamp=ts, frame_id=n.map,
-                pose=Pose(position=Vector3(x=pose.tx, y=pose.ty, z=pose.tz),
-                          orientation=Quaternion(x=pose.qx, y=pose.qy, z=pose.qz,
-                                                 w=pose.qw))).encode()),
-            (LOCATION, LocationFix(
+                pose=fm.Pose(position=Vector3(x=pose.tx, y=pose.ty, z=pose.tz),
+                             orientation=Quaternion(x=pose.qx, y=pose.qy, z=pose.qz,
+                                                    w=pose.qw))).encode()),
+            (LOCATION, fm.LocationFix(
                 timestamp=ts, frame_id=n.base,
                 latitude=math.degrees(est.latitude_rad),
                 longitude=math.degrees(est.longitude_rad), altitude=est.height_m,
                 # East, North, Up, row-major, m² (the estimate's sigmas are per axis).
                 position_covariance=[est.std_east_m ** 2, 0.0, 0.0, 0.0, est.std_north_m ** 2,
                                      0.0, 0.0, 0.0, est.std_down_m ** 2],
-                position_covariance_type=LocationFixPositionCovarianceType.DiagonalKnown,
+                position_covariance_type=fm.LocationFixPositionCovarianceType.DiagonalKnown,
                 heading=est.yaw_rad % (2.0 * math.pi),
                 velocity=Vector3(x=est.ve, y=est.vn, z=-est.vd)).encode()),
             (FRAMES, transform(n.map, n.odom, map_from_odom)),

@@ -20,11 +20,14 @@ A string is a uint32 length counting its terminating NUL, the bytes, the NUL.
 
 from __future__ import annotations
 
+import functools
 import math
 import struct
 from collections.abc import Sequence
+from typing import Any
 
 from daemon.ros_frames import (
+    IDENTITY,
     FrameNames,
     Mat3,
     Transform,
@@ -78,39 +81,64 @@ TF_MSGDEF = _msgdef(
      "geometry_msgs/Transform", "geometry_msgs/Vector3", "geometry_msgs/Quaternion"])
 
 
-class _Writer:
-    __slots__ = ("buf",)
+class _Layout:
+    """One message's CDR layout as a :class:`struct.Struct`: the alignment padding is fixed once
+    the frame names are, so a message is one ``pack`` (a pose is published 50 times a second)."""
+
+    __slots__ = ("_fmt", "_size")
 
     def __init__(self) -> None:
-        self.buf = bytearray()
+        self._fmt = ["<"]
+        self._size = 0
 
-    def _align(self, n: int) -> None:
-        self.buf.extend(b"\0" * (-len(self.buf) % n))
+    def _field(self, align: int, code: str, size: int) -> None:
+        pad = -self._size % align
+        if pad:
+            self._fmt.append(f"{pad}x")
+        self._fmt.append(code)
+        self._size += pad + size
 
-    def i32(self, v: int) -> None:
-        self._align(4)
-        self.buf.extend(struct.pack("<i", v))
+    def i32(self) -> None:
+        self._field(4, "i", 4)
 
-    def u32(self, v: int) -> None:
-        self._align(4)
-        self.buf.extend(struct.pack("<I", v))
+    def u32(self) -> None:
+        self._field(4, "I", 4)
 
-    def f64s(self, values: Sequence[float]) -> None:
-        self._align(8)
-        self.buf.extend(struct.pack(f"<{len(values)}d", *values))
+    def f64s(self, n: int) -> None:
+        self._field(8, f"{n}d", 8 * n)
 
-    def string(self, s: str) -> None:
+    def string(self, s: str) -> tuple[int, bytes]:
+        """A string field; returns its values (the length counts the terminating NUL)."""
         data = s.encode() + b"\0"
-        self.u32(len(data))
-        self.buf.extend(data)
+        self.u32()
+        self._field(1, f"{len(data)}s", len(data))
+        return len(data), data
 
-    def header(self, sec: int, nanosec: int, frame_id: str) -> None:
-        self.i32(sec)
-        self.u32(nanosec)
-        self.string(frame_id)
+    def done(self) -> struct.Struct:
+        return struct.Struct("".join(self._fmt))
 
-    def done(self) -> bytes:
-        return ENCAPSULATION_CDR_LE + bytes(self.buf)
+
+@functools.lru_cache(maxsize=16)
+def _odometry_layout(frame_id: str, child_frame_id: str) -> tuple[struct.Struct, tuple[Any, ...]]:
+    lay = _Layout()
+    lay.i32()
+    lay.u32()
+    strings = (*lay.string(frame_id), *lay.string(child_frame_id))
+    lay.f64s(7 + 36 + 6 + 36)  # pose, its covariance, twist, its covariance
+    return lay.done(), strings
+
+
+@functools.lru_cache(maxsize=16)
+def _tf_layout(frames: tuple[tuple[str, str], ...]) -> tuple[struct.Struct, list[tuple[Any, ...]]]:
+    lay = _Layout()
+    lay.u32()
+    strings = []
+    for parent, child in frames:
+        lay.i32()
+        lay.u32()
+        strings.append((*lay.string(parent), *lay.string(child)))
+        lay.f64s(7)
+    return lay.done(), strings
 
 
 def stamp(unix_s: float) -> tuple[int, int]:
@@ -119,58 +147,60 @@ def stamp(unix_s: float) -> tuple[int, int]:
     return sec, min(round((unix_s - sec) * 1e9), 999_999_999)
 
 
-def _cov6(a: Mat3, b: Mat3) -> list[float]:
+def _cov6(a: Mat3, b: Mat3) -> tuple[float, ...]:
     """The 6x6 row-major covariance with blocks ``a`` (first three) and ``b``, no cross terms."""
-    cov = [0.0] * 36
-    for i in range(3):
-        for j in range(3):
-            cov[6 * i + j] = a[i][j]
-            cov[6 * (i + 3) + j + 3] = b[i][j]
-    return cov
+    (a0, a1, a2), (a3, a4, a5), (a6, a7, a8) = a
+    (b0, b1, b2), (b3, b4, b5), (b6, b7, b8) = b
+    return (a0, a1, a2, 0.0, 0.0, 0.0, a3, a4, a5, 0.0, 0.0, 0.0, a6, a7, a8, 0.0, 0.0, 0.0,
+            0.0, 0.0, 0.0, b0, b1, b2, 0.0, 0.0, 0.0, b3, b4, b5, 0.0, 0.0, 0.0, b6, b7, b8)
+
+
+_DEFAULT_FRAMES = FrameNames()
 
 
 def odometry_cdr(est: Estimate, stamp_unix_s: float, odom_from_base: Transform | None = None,
                  map_from_odom: Transform | None = None,
-                 frames: FrameNames | None = None) -> bytes:
+                 frames: FrameNames | None = None,
+                 map_pose: Transform | None = None) -> bytes:
     """The CDR of a ``nav_msgs/msg/Odometry`` for ``est`` stamped at ``stamp_unix_s`` (UTC).
 
     The pose is ``odom_from_base`` (:class:`daemon.ros_frames.FrameKeeper`; default: the
     published pose, ``odom`` = ``map``), its covariance in ``odom``'s axes; the twist is in
     ``base_link``: the body velocity and the measured body rate (bias-corrected), with their
-    covariances.
+    covariances. ``map_pose``: ``map_from_base(est)`` when the caller has it already.
     """
-    names = frames or FrameNames()
-    pose = odom_from_base if odom_from_base is not None else map_from_base(est)
-    odom_from_map = (map_from_odom.inverse().rotation if map_from_odom is not None
-                     else ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)))
-    pose_cov = _cov6(similar(odom_from_map, position_cov_enu(est)),
-                     similar(odom_from_map, rotation_cov_enu(est)))
+    names = frames or _DEFAULT_FRAMES
+    base = map_pose if map_pose is not None else map_from_base(est)
+    pose = odom_from_base if odom_from_base is not None else base
+    rot_cov = rotation_cov_enu(est)
+    pos_cov, rot_cov_odom = position_cov_enu(est), rot_cov
+    if map_from_odom is not None and map_from_odom is not IDENTITY:
+        odom_from_map = map_from_odom.inverse().rotation
+        pos_cov = similar(odom_from_map, pos_cov)
+        rot_cov_odom = similar(odom_from_map, rot_cov)
     # Body-frame velocity for the twist: the rotation base_link <- map is C's transpose.
-    c = map_from_base(est).rotation
-    v = (est.ve, est.vn, -est.vd)
-    v_flu = tuple(c[0][i] * v[0] + c[1][i] * v[1] + c[2][i] * v[2] for i in range(3))
+    c = base.rotation
+    ve, vn, vu = est.ve, est.vn, -est.vd
     rate_var = est.std_rate_rad_s ** 2
-    twist_cov = _cov6(twist_linear_cov_flu(est),
-                      ((rate_var, 0.0, 0.0), (0.0, rate_var, 0.0), (0.0, 0.0, rate_var)))
-
-    w = _Writer()
-    w.header(*stamp(stamp_unix_s), names.odom)
-    w.string(names.base)
-    w.f64s([pose.tx, pose.ty, pose.tz, pose.qx, pose.qy, pose.qz, pose.qw])
-    w.f64s(pose_cov)
-    w.f64s([*v_flu, *rate_flu(est)])
-    w.f64s(twist_cov)
-    return w.done()
+    layout, strings = _odometry_layout(names.odom, names.base)
+    return ENCAPSULATION_CDR_LE + layout.pack(
+        *stamp(stamp_unix_s), *strings,
+        pose.tx, pose.ty, pose.tz, pose.qx, pose.qy, pose.qz, pose.qw,
+        *_cov6(pos_cov, rot_cov_odom),
+        c[0][0] * ve + c[1][0] * vn + c[2][0] * vu,
+        c[0][1] * ve + c[1][1] * vn + c[2][1] * vu,
+        c[0][2] * ve + c[1][2] * vn + c[2][2] * vu,
+        *rate_flu(est),
+        *_cov6(twist_linear_cov_flu(est, c, rot_cov),
+               ((rate_var, 0.0, 0.0), (0.0, rate_var, 0.0), (0.0, 0.0, rate_var))))
 
 
 def tf_message_cdr(stamp_unix_s: float,
                    transforms: Sequence[tuple[str, str, Transform]]) -> bytes:
     """The CDR of a ``tf2_msgs/msg/TFMessage``: (parent, child, parent <- child) each."""
     sec, nanosec = stamp(stamp_unix_s)
-    w = _Writer()
-    w.u32(len(transforms))
-    for parent, child, t in transforms:
-        w.header(sec, nanosec, parent)
-        w.string(child)
-        w.f64s([t.tx, t.ty, t.tz, t.qx, t.qy, t.qz, t.qw])
-    return w.done()
+    layout, strings = _tf_layout(tuple((parent, child) for parent, child, _ in transforms))
+    values: list[Any] = [len(transforms)]
+    for (_, _, t), names in zip(transforms, strings, strict=True):
+        values += (sec, nanosec, *names, t.tx, t.ty, t.tz, t.qx, t.qy, t.qz, t.qw)
+    return ENCAPSULATION_CDR_LE + layout.pack(*values)

@@ -127,7 +127,9 @@ def _mm(a: Mat3, b: Mat3) -> Mat3:
 
 
 def _madd(a: Mat3, b: Mat3) -> Mat3:
-    return tuple(tuple(a[i][j] + b[i][j] for j in range(3)) for i in range(3))  # type: ignore[return-value]
+    (a0, a1, a2), (a3, a4, a5), (a6, a7, a8) = a
+    (b0, b1, b2), (b3, b4, b5), (b6, b7, b8) = b
+    return ((a0 + b0, a1 + b1, a2 + b2), (a3 + b3, a4 + b4, a5 + b5), (a6 + b6, a7 + b7, a8 + b8))
 
 
 def _diag(a: float, b: float, c: float) -> Mat3:
@@ -175,24 +177,28 @@ def rotation_cov_enu(est: Estimate) -> Mat3:
     """
     cy, sy = math.cos(est.yaw_rad), math.sin(est.yaw_rad)
     cp, sp = math.cos(est.pitch_rad), math.sin(est.pitch_rad)
-    # Axes in NED, then in ENU (swap north/east, negate down).
-    roll_ned = (cy * cp, sy * cp, -sp)
-    pitch_ned = (-sy, cy, 0.0)
-    yaw_ned = (0.0, 0.0, 1.0)
-    # J's columns are the axes in ENU (swap north/east, negate down); J diag(var) Jᵀ.
-    j: Mat3 = tuple(zip(*[(a[1], a[0], -a[2]) for a in (roll_ned, pitch_ned, yaw_ned)],
-                        strict=True))  # type: ignore[assignment]
-    return similar(j, _diag(est.std_roll_rad ** 2, est.std_pitch_rad ** 2,
-                            est.std_yaw_rad ** 2))
+    # J's columns are those axes in ENU (north and east swapped, down negated): roll
+    # (sy cp, cy cp, sp), pitch (cy, -sy, 0), yaw (0, 0, -1). J diag(σ²) Jᵀ, written out.
+    vr, vp, vy = est.std_roll_rad ** 2, est.std_pitch_rad ** 2, est.std_yaw_rad ** 2
+    r0, r1, r2 = sy * cp, cy * cp, sp
+    p0, p1 = cy, -sy
+    xx = r0 * vr * r0 + p0 * vp * p0
+    xy = r0 * vr * r1 + p0 * vp * p1
+    yy = r1 * vr * r1 + p1 * vp * p1
+    xz, yz, zz = r0 * vr * r2, r1 * vr * r2, r2 * vr * r2 + vy
+    return ((xx, xy, xz), (xy, yy, yz), (xz, yz, zz))
 
 
-def twist_linear_cov_flu(est: Estimate) -> Mat3:
+def twist_linear_cov_flu(est: Estimate, c: Mat3 | None = None,
+                         rot_cov: Mat3 | None = None) -> Mat3:
     """Covariance of the body-frame velocity ``v_b = Cᵀ v``: the velocity's own, and what the
-    attitude error adds (``δv_b = Cᵀ(δv + [v×] δθ)`` to first order)."""
-    c = map_from_base(est).rotation  # ENU <- FLU
-    v = velocity_enu(est)
-    sk = _skew(v)
-    total = _madd(velocity_cov_enu(est), similar(sk, rotation_cov_enu(est)))
+    attitude error adds (``δv_b = Cᵀ(δv + [v×] δθ)`` to first order). ``c`` (ENU <- FLU) and
+    ``rot_cov`` (:func:`rotation_cov_enu`): when the caller has them already."""
+    if c is None:
+        c = map_from_base(est).rotation
+    sk = _skew(velocity_enu(est))
+    total = _madd(velocity_cov_enu(est),
+                  similar(sk, rot_cov if rot_cov is not None else rotation_cov_enu(est)))
     return similar(_t(c), total)
 
 
@@ -224,10 +230,12 @@ class FrameKeeper:
     _prev: Estimate | None = None
     _seen: int = 0
 
-    def update(self, est: Estimate, corrections: int) -> Transform:
+    def update(self, est: Estimate, corrections: int, pose: Transform | None = None) -> Transform:
         """``odom <- base_link`` for ``est``; ``corrections``: the announced-correction count
-        when ``est`` was made (a change since the last pose says the pose may have jumped)."""
-        pose = map_from_base(est)
+        when ``est`` was made (a change since the last pose says the pose may have jumped);
+        ``pose``: ``map_from_base(est)`` when the caller has it already."""
+        if pose is None:
+            pose = map_from_base(est)
         prev = self._prev
         if corrections != self._seen and prev is not None and est.t >= prev.t:
             # Where the pose would be without the correction, in map; the difference is the
@@ -237,4 +245,6 @@ class FrameKeeper:
             self.absorbed += 1
         self._seen = corrections
         self._prev = est
+        if self.map_from_odom is IDENTITY:  # no correction yet: odom is map
+            return pose
         return self.map_from_odom.inverse().then(pose)
