@@ -111,10 +111,41 @@ def pose_dict(est: Estimate, seq: int, utc_offset_s: float,
     return obj
 
 
+_FLOAT_TEXT = float.__repr__  # what json.dumps writes for a finite float
+
+
+def _num(x: float) -> str:
+    """One number as ``json.dumps(..., allow_nan=True)`` writes it (``NaN``, ``Infinity``)."""
+    if x.__class__ is float and x - x == 0.0:  # finite (inf - inf and NaN give NaN)
+        return _FLOAT_TEXT(x)
+    return json.dumps(x, allow_nan=True)
+
+
 def encode_pose(est: Estimate, seq: int, utc_offset_s: float,
                 frame: PoseFrame | None = None, start: str = "") -> bytes:
-    return json.dumps(pose_dict(est, seq, utc_offset_s, frame, start), separators=(",", ":"),
-                      allow_nan=True).encode()
+    """The bytes of ``json.dumps(pose_dict(...))`` with compact separators. The current version
+    is written out directly: it is published 50 times a second, and the dict and the encoder
+    took twice as long."""
+    f = frame or PoseFrame()
+    if f.version != POSE_VERSION:
+        return json.dumps(pose_dict(est, seq, utc_offset_s, f, start), separators=(",", ":"),
+                          allow_nan=True).encode()
+    d, n = math.degrees, _num
+    return (
+        f'{{"version":{f.version},"seq":{seq},"t_mono":{n(est.t)},'
+        f'"utc":"{utc_iso(est.t + utc_offset_s)}","state":{json.dumps(str(est.state))},'
+        f'"ned_m":[{n(est.north_m)},{n(est.east_m)},{n(est.down_m)}],'
+        f'"lat_deg":{n(d(est.latitude_rad))},"lon_deg":{n(d(est.longitude_rad))},'
+        f'"height_m":{n(est.height_m)},"vel_ned_mps":[{n(est.vn)},{n(est.ve)},{n(est.vd)}],'
+        f'"rpy_deg":[{n(d(est.roll_rad))},{n(d(est.pitch_rad))},{n(d(est.yaw_rad) % 360.0)}],'
+        f'"quat_wxyz":[{n(est.qw)},{n(est.qx)},{n(est.qy)},{n(est.qz)}],'
+        f'"std":{{"ned_m":[{n(est.std_north_m)},{n(est.std_east_m)},{n(est.std_down_m)}],'
+        f'"vel_ned_mps":[{n(est.std_vn)},{n(est.std_ve)},{n(est.std_vd)}],'
+        f'"rpy_deg":[{n(d(est.std_roll_rad))},{n(d(est.std_pitch_rad))},'
+        f'{n(d(est.std_yaw_rad))}]}},'
+        f'"frames":{{"nav":"NED","body":"FRD"}},'
+        f'"origin":{{"lat_deg":{n(f.origin_lat_deg)},"lon_deg":{n(f.origin_lon_deg)},'
+        f'"height_m":{n(f.origin_height_m)}}},"start":{json.dumps(start)}}}').encode()
 
 
 def decode_pose(payload: bytes | str) -> dict[str, Any]:

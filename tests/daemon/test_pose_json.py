@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from daemon.pose_json import PoseFrame, encode_pose, pose_schema, pose_schema_text
+from daemon.pose_json import PoseFrame, encode_pose, pose_dict, pose_schema, pose_schema_text
 from fusion.measurements import Estimate, NavState
 
 jsonschema = pytest.importorskip("jsonschema", reason="validates against the schema")
@@ -62,3 +65,25 @@ def test_schema_is_package_data() -> None:
     data = tomllib.loads((root / "pyproject.toml").read_text())
     assert "data/*.json" in data["tool"]["setuptools"]["package-data"]["daemon"]
     assert json.loads(pose_schema_text())["title"] == "aided_ins.Pose"
+
+
+_FLOAT_FIELDS = [f.name for f in dataclasses.fields(Estimate) if f.name != "state"]
+# Times about the present (datetime's range), anything else anywhere, non-finite included.
+_estimates = st.builds(
+    lambda t, values, state: Estimate(t=t, state=state,
+                                      **dict(zip(_FLOAT_FIELDS[1:], values, strict=True))),
+    st.floats(-1e9, 1e9),
+    st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=len(_FLOAT_FIELDS) - 1,
+             max_size=len(_FLOAT_FIELDS) - 1),
+    st.sampled_from(list(NavState)))
+
+
+@settings(max_examples=300, deadline=None)
+@given(_estimates, st.integers(0, 2**40), st.floats(0.0, 2e9), st.text(),
+       st.builds(PoseFrame, st.floats(-90, 90), st.floats(-180, 180), st.floats(-1e3, 1e4)))
+def test_encoded_pose_is_what_json_dumps_writes(est: Estimate, seq: int, utc_offset_s: float,
+                                                start: str, frame: PoseFrame) -> None:
+    # encode_pose writes the text itself (speed); json.dumps of the pose object is the oracle.
+    oracle = json.dumps(pose_dict(est, seq, utc_offset_s, frame, start), separators=(",", ":"),
+                        allow_nan=True).encode()
+    assert encode_pose(est, seq, utc_offset_s, frame, start) == oracle
