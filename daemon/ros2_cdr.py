@@ -129,7 +129,8 @@ def _odometry_layout(frame_id: str, child_frame_id: str) -> tuple[struct.Struct,
 
 
 @functools.lru_cache(maxsize=16)
-def _tf_layout(frames: tuple[tuple[str, str], ...]) -> tuple[struct.Struct, list[tuple[Any, ...]]]:
+def _tf_layout(frames: tuple[tuple[str, str], ...]
+               ) -> tuple[struct.Struct, tuple[tuple[Any, ...], ...]]:
     lay = _Layout()
     lay.u32()
     strings = []
@@ -138,7 +139,7 @@ def _tf_layout(frames: tuple[tuple[str, str], ...]) -> tuple[struct.Struct, list
         lay.u32()
         strings.append((*lay.string(parent), *lay.string(child)))
         lay.f64s(7)
-    return lay.done(), strings
+    return lay.done(), tuple(strings)  # cached: shared by every caller, so immutable
 
 
 def stamp(unix_s: float) -> tuple[int, int]:
