@@ -125,7 +125,7 @@ def encode_pose(est: Estimate, seq: int, utc_offset_s: float,
                 frame: PoseFrame | None = None, start: str = "") -> bytes:
     """The bytes of ``json.dumps(pose_dict(...))`` with compact separators. The current version
     is written out directly: it is published 50 times a second, and the dict and the encoder
-    took half as long again (24 against 16 µs)."""
+    cost a fifth more (``tests/benchmarks/bench_pose_forms.py``: 34 against 28 µs)."""
     f = frame or PoseFrame()
     if f.version != POSE_VERSION:
         return json.dumps(pose_dict(est, seq, utc_offset_s, f, start), separators=(",", ":"),

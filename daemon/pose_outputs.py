@@ -27,9 +27,10 @@ if TYPE_CHECKING:
 
 
 @functools.cache
-def _foxglove_messages() -> ModuleType:
+def foxglove_messages() -> ModuleType:
     """The Foxglove SDK's messages, imported when first asked for (a daemon that neither records
-    nor shows the truck live never loads the SDK), then one lookup per pose, not an import."""
+    nor shows the truck live never loads the SDK), then one lookup per pose, not an import.
+    The service asks at start when it will need them, so no pose waits for the import."""
     import foxglove.messages
 
     return foxglove.messages
@@ -83,7 +84,7 @@ class PoseOutputs:
 
     def _foxglove(self, est: Estimate, stamp_ns: int, pose: Transform,
                   odom_from_base: Transform, map_from_odom: Transform) -> list[tuple[str, bytes]]:
-        fm = _foxglove_messages()
+        fm = foxglove_messages()
         FrameTransform, Quaternion, Vector3 = fm.FrameTransform, fm.Quaternion, fm.Vector3
         ts = fm.Timestamp(stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000)
         n = self.names

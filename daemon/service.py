@@ -43,7 +43,7 @@ from daemon.config import Config
 from daemon.messages import SetPose
 from daemon.navcore import Sample, make_core
 from daemon.notify import Notifier
-from daemon.pose_outputs import PoseOutputs
+from daemon.pose_outputs import PoseOutputs, foxglove_messages
 from daemon.sample_codec import sample_json
 from daemon.state_store import StateStore
 from daemon.thread_names import name_this_thread
@@ -252,7 +252,7 @@ class Service:
             # The Foxglove messages of each pose, imported now rather than by the first pose
             # in the fusion thread: 6-8 ms here, and that pose was up to 21 ms late on the
             # bench (the old build's worst was 3 ms).
-            import foxglove.messages  # noqa: F401
+            foxglove_messages()
         rec = self.recorder
         raw_sink = (lambda name, t, data: rec.raw(name, round(t * 1e9), data)) if rec else None
         can_sink = ((lambda t, aid, data: rec.can(round(t * 1e9), aid, data))
