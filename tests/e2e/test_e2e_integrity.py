@@ -59,6 +59,7 @@ class LineDamager:
                 break
             *lines, buf = buf.split(b"\n")
             out = []
+            damaged_end = -1  # where the damaged line ends in what is written now
             for line in lines:
                 line += b"\n"
                 dot = line.find(b".")
@@ -68,10 +69,20 @@ class LineDamager:
                     bad = line[:dot - 2] + b"5" + line[dot - 1:]
                     self.damaged = (line, bad)
                     line = bad
+                    damaged_end = sum(map(len, out)) + len(line)
                 out.append(line)
-            if out:
-                os.write(self.master, b"".join(out))
+            if out and self._write(b"".join(out)) < damaged_end:
+                self.damaged = None  # it did not reach the daemon: damage a later one
         port.close()
+
+    def _write(self, data: bytes) -> int:
+        # The master is non-blocking (for the reads above). When the daemon stalls (a loaded
+        # host) the pty's buffer fills: what does not fit is dropped, as the fake's own link
+        # (drivers.pty_link) and a real line do. Returns the bytes written.
+        try:
+            return os.write(self.master, data)
+        except BlockingIOError:
+            return 0
 
     def close(self) -> None:
         self.stop.set()
