@@ -4,7 +4,8 @@ Threads and what they own:
 
 - one reader per device (``drivers`` transports): blocking reads with short time-outs; each
   batch of samples goes on a bounded queue (full: the batch is dropped and counted, never a
-  block); raw bytes go straight to the recorder's queue. IMU batches wake the fusion thread;
+  block); raw bytes go straight to the recorder's queue. An IMU sample that begins a pose
+  wakes the fusion thread at once, with those held since (``_PoseGrid``, at most 20 ms);
   the aiding sensors' batches wait in their own queue for its next wake-up, and their readers
   read every ``aiding_read_period_s`` (20 ms): the delayed filter uses them seconds later, and
   each wake-up of a thread costs more CPU than the samples it brings.
@@ -80,6 +81,8 @@ class ServiceOptions:
     imu_late_s: float = 0.2
     lost_after_s: float = 1.0
     status_period_s: float = 1.0
+    # Bound of each hand-over queue, in batches: an IMU batch holds up to 20 ms of samples
+    # (``_PoseGrid``), an aiding one what came in a read period; 2000 of them is 40 s.
     queue_batches: int = 2000
     read_timeout_s: float = 0.05
     aiding_read_period_s: float = 0.02
@@ -126,6 +129,41 @@ def make_readers(cfg: Config, raw_sink: Callable[[str, float, bytes], None] | No
                                         max_speed_mps=cfg.vehicle.max_speed_mps,
                                         raw_sink=can_sink)
     return readers
+
+
+# An IMU sample that begins no pose waits in its reader for at most this long (host s) before
+# the fusion thread is woken for it; see ``_PoseGrid``.
+_HOLD_S = 0.02
+
+
+class _PoseGrid:
+    """Which IMU samples begin a pose: the first of each tick of the publication grid on the
+    device clock, the rule of the pipeline's (``fusion.pipeline``) and ``fusion.replay.on_grid``.
+
+    The IMU reader hands over a sample that begins one at once (its pose is then published as
+    soon as it can be) and holds the others up to ``_HOLD_S``: at 200 Hz and 50 poses a second
+    the fusion thread wakes 50 times a second instead of 200, and each wake-up of a thread
+    costs more than the sample it brings. The filter runs a fixed delay behind real time and
+    orders its aiding itself, so larger batches change nothing it uses; the recording keeps
+    the order the fusion thread took the samples in, which replay repeats. At a pose rate of 0
+    (a pose for every sample) every sample is due."""
+
+    def __init__(self, rate_hz: float, time_scale: TimeScale) -> None:
+        self.rate_hz = rate_hz
+        self.factor = time_scale.factor
+        self.tick = -math.inf
+
+    def due(self, samples: list[Sample]) -> bool:
+        """Whether one of ``samples`` (host times) begins a pose."""
+        rate = self.rate_hz
+        if rate <= 0.0:
+            return True
+        due = False
+        for s in samples:
+            tick = math.floor(s.t * self.factor * rate + 1e-6)
+            if tick != self.tick:
+                self.tick, due = tick, True
+        return due
 
 
 def _pipeline_status(pipeline: Any) -> dict[str, Any]:
@@ -346,6 +384,8 @@ class Service:
         log.debug("reader %s: thread %d", name, threading.get_native_id())
         timeout = self.opts.read_timeout_s
         imu = name == "imu"
+        held: list[Sample] = []  # IMU samples not handed over yet (no pose begins with them)
+        grid = _PoseGrid(self.cfg.zenoh.pose_rate_hz, self.opts.time_scale)
         while not self.stop_event.is_set():
             try:
                 samples = reader.read(timeout)
@@ -355,13 +395,20 @@ class Service:
                 log.exception("%s reader failed; retrying", name)
                 time.sleep(0.2)
                 continue
-            if not samples:
-                continue
             if imu:
+                if samples:
+                    held += samples
+                    if not grid.due(samples) and held[-1].t - held[0].t < _HOLD_S:
+                        continue
+                elif not held:
+                    continue
                 if self._batches.qsize() >= self.opts.queue_batches:
                     self.dropped_batches += 1
                 else:
-                    self._batches.put((name, samples))
+                    self._batches.put((name, held))
+                held = []
+                continue
+            if not samples:
                 continue
             if len(self._aiding) >= self.opts.queue_batches:
                 self.dropped_batches += 1
