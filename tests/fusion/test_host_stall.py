@@ -122,3 +122,32 @@ def test_a_restart_on_the_road_keeps_the_unseen_heading() -> None:
     assert second.degraded_reason.startswith("heading unknown since an outage")
     inside = consistency(poses[poses[:, 0] > 151.0], ds.truth)
     assert min(inside.values()) >= 0.99, inside
+
+
+@pytest.mark.parametrize(("seed", "start_s"), [(2, 85.6), (0, 85.6)])
+def test_an_imu_outage_in_a_curve_moves_the_imu_with_the_turned_lever(seed: int,
+                                                                       start_s: float) -> None:
+    """The IMU alone silent for 3 s in the 40° curve at 85 s (a host stall on the bench left
+    this, the KVH and the wheels complete). The dead reckoning follows the road contact under
+    the rear axle; the IMU sits 1.2 m ahead of it, so a turn moves the IMU by the lever turned
+    with the truck as well (2 · 1.2 m · sin 20° = 0.8 m). The bridge moved it by the axle's
+    path alone: 0.8 m off with a sigma of 0.3 m, 88 % of the time inside 3 sigma after it."""
+    ds = simulate("ntu-loop", seed).dataset
+    ds = dataclasses.replace(ds, imu=_without(ds.imu, start_s, start_s + 3.0))
+    poses, pipe = replay(ds, PipelineConfig.from_meta(ds.meta, "extended"))
+    assert pipe.counters.gaps_bridged == 1
+    truth = ds.truth
+    assert truth is not None
+
+    def error(t0: float, t1: float) -> np.ndarray:
+        p = poses[(poses[:, 0] > t0) & (poses[:, 0] < t1)]
+        return np.column_stack([p[:, c] - np.interp(p[:, 0], truth[:, 0], truth[:, c])
+                                for c in (1, 2)])
+
+    # What the crossing added to the horizontal error: once the delayed filter has crossed it
+    # (the poses just after the outage have a sigma of tens of metres until then), against
+    # just before it.
+    added = error(start_s + 8.0, start_s + 10.0) - error(start_s - 0.5, start_s).mean(axis=0)
+    assert float(np.max(np.hypot(added[:, 0], added[:, 1]))) < 0.2
+    inside = consistency(poses, truth)
+    assert min(inside.values()) >= 0.99, inside
