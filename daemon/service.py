@@ -9,7 +9,7 @@ Threads and what they own:
   the aiding sensors' batches wait in their own queue for its next wake-up, and their readers
   read every ``aiding_read_period_s`` (20 ms): the delayed filter uses them seconds later, and
   each wake-up of a thread costs more CPU than the samples it brings.
-- the fusion thread: takes each IMU batch as it comes, then the aiding batches queued
+- the fusion thread: takes each IMU batch as it comes, after the aiding batches queued
   meanwhile, records them in that order (the order replay repeats),
   feeds :class:`daemon.navcore.NavCore`, publishes poses, sends WATCHDOG=1 while healthy,
   READY=1 once navigating, and judges the IMU's silence in wall time: *degraded* ("imu late")
@@ -81,8 +81,8 @@ class ServiceOptions:
     imu_late_s: float = 0.2
     lost_after_s: float = 1.0
     status_period_s: float = 1.0
-    # Bound of each hand-over queue, in batches: an IMU batch holds up to 20 ms of samples
-    # (``_PoseGrid``), an aiding one what came in a read period; 2000 of them is 40 s.
+    # Bound of each hand-over queue: IMU samples waiting (10 s at 200 Hz), aiding batches
+    # (one per read period: 40 s). Half of it waiting for the fusion thread stops the watchdog.
     queue_batches: int = 2000
     read_timeout_s: float = 0.05
     aiding_read_period_s: float = 0.02
@@ -141,12 +141,14 @@ class _PoseGrid:
     device clock, the rule of the pipeline's (``fusion.pipeline``) and ``fusion.replay.on_grid``.
 
     The IMU reader hands over a sample that begins one at once (its pose is then published as
-    soon as it can be) and holds the others up to ``_HOLD_S``: at 200 Hz and 50 poses a second
-    the fusion thread wakes 50 times a second instead of 200, and each wake-up of a thread
-    costs more than the sample it brings. The filter runs a fixed delay behind real time and
-    orders its aiding itself, so larger batches change nothing it uses; the recording keeps
-    the order the fusion thread took the samples in, which replay repeats. At a pose rate of 0
-    (a pose for every sample) every sample is due."""
+    soon as it can be) and holds the others until the held span reaches ``_HOLD_S`` of sample
+    time or a read times out: at 200 Hz and 50 poses a second the fusion thread wakes 50 times
+    a second instead of 200, and each wake-up of a thread costs more than the sample it brings.
+    The fusion thread takes the aiding queued meanwhile first, so the larger batches leave no
+    aiding behind the filter's horizon; the recording keeps the order the fusion thread took
+    the samples in, which replay repeats. At a pose rate of 0 (a pose for every sample) every
+    sample is due. Where the pipeline refuses the first sample of a tick (not finite, out of
+    order) its pose comes from the next one, which may then wait up to the hold time."""
 
     def __init__(self, rate_hz: float, time_scale: TimeScale) -> None:
         self.rate_hz = rate_hz
@@ -160,7 +162,10 @@ class _PoseGrid:
             return True
         due = False
         for s in samples:
-            tick = math.floor(s.t * self.factor * rate + 1e-6)
+            x = s.t * self.factor * rate + 1e-6
+            if not math.isfinite(x):  # the pipeline refuses it; nothing to hold it for
+                return True
+            tick = math.floor(x)
             if tick != self.tick:
                 self.tick, due = tick, True
         return due
@@ -208,6 +213,10 @@ class Service:
         self._aiding: deque[tuple[str, list[Sample]]] = deque()
         self._set_pose: queue.SimpleQueue[SetPose] = queue.SimpleQueue()
         self.dropped_batches = 0
+        # IMU samples handed over and taken: one writer each (the IMU reader, the fusion
+        # thread), so the difference is what waits, in samples whatever the batches hold.
+        self._imu_queued = 0
+        self._imu_taken = 0
         # The saved navigation state, read once: the prior of this start (and recorded, so a
         # replay starts from it too).
         self.state_store: StateStore | None = None
@@ -356,6 +365,10 @@ class Service:
             self.recorder.close()
         self.notifier.close()
 
+    def _imu_waiting(self) -> int:
+        """IMU samples handed over that the fusion thread has not taken yet."""
+        return self._imu_queued - self._imu_taken
+
     def _take_snapshot(self, now: float) -> None:
         """In the fusion thread (the only one that may read the filter): the pipeline's status
         five times a second and, once a second, the state to save, for the status thread."""
@@ -402,9 +415,10 @@ class Service:
                         continue
                 elif not held:
                     continue
-                if self._batches.qsize() >= self.opts.queue_batches:
+                if self._imu_waiting() >= self.opts.queue_batches:
                     self.dropped_batches += 1
                 else:
+                    self._imu_queued += len(held)  # this thread's count, the fusion its own
                     self._batches.put((name, held))
                 held = []
                 continue
@@ -451,11 +465,15 @@ class Service:
                                               ("heading_deg", request.heading_deg))
                             if v is not None}).encode())
                     self.core.set_pose(request)
-                if samples:
-                    self._process(name, samples)
+                # The aiding queued meanwhile first: the IMU batch moves the filter's horizon
+                # on by up to the hold time, which without MCRA would leave aiding samples
+                # behind the reorder window (50 ms), late and unused.
                 aiding = self._aiding
                 while aiding:
                     self._process(*aiding.popleft())
+                if samples:
+                    self._imu_taken += len(samples)
+                    self._process(name, samples)
                 mono = time.monotonic()
                 self._judge(mono)
                 self._take_snapshot(mono)
@@ -544,7 +562,7 @@ class Service:
         if not self._ready_sent and state in (NavState.NAVIGATING, NavState.DEGRADED):
             self._ready_sent = True
             self.notifier.ready(self.status_words())
-        backlog = self._batches.qsize()
+        backlog = self._imu_waiting()
         # Healthy: no step failed for half a watchdog period (the period is half of systemd's
         # WatchdogSec, so one bad step delays a ping by less than that; a loop that keeps
         # failing stops the watchdog and systemd restarts the daemon).
@@ -631,7 +649,7 @@ class Service:
                 "estimates": c.estimates, "published": c.published,
                 "out_of_order": c.out_of_order, "set_pose": c.set_pose,
                 "dropped_batches": self.dropped_batches,
-                "queue": self._batches.qsize() + len(self._aiding),
+                "queue": self._imu_waiting() + len(self._aiding),
                 "error": self._fusion_error, "errors": self._fusion_errors,
                 "std_horizontal_m": (math.hypot(est.std_north_m, est.std_east_m)
                                      if est is not None else None),

@@ -28,7 +28,7 @@ class _Scripted:
         return self.reads.pop(0)
 
 
-# Sample times well in the past, so the reader never pauses for the next pose's sample here.
+# Sample times on a whole second (a tick of the pose grid), well in the past.
 T0 = math.floor(time.monotonic()) - 1000.0
 
 
@@ -47,6 +47,8 @@ def _handed_over(reads: list[list[ImuSample]], rate_hz: float,
         name, samples = service._batches.get_nowait()
         assert name == "imu"
         batches.append(samples)
+    # The backlog the watchdog and the queue bound judge counts samples, not batches.
+    assert service._imu_waiting() == sum(map(len, batches))
     return batches
 
 
