@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import os
+import select
 import threading
 import time
 import tty
@@ -59,7 +60,6 @@ class LineDamager:
                 break
             *lines, buf = buf.split(b"\n")
             out = []
-            damaged_end = -1  # where the damaged line ends in what is written now
             for line in lines:
                 line += b"\n"
                 dot = line.find(b".")
@@ -69,20 +69,21 @@ class LineDamager:
                     bad = line[:dot - 2] + b"5" + line[dot - 1:]
                     self.damaged = (line, bad)
                     line = bad
-                    damaged_end = sum(map(len, out)) + len(line)
                 out.append(line)
-            if out and self._write(b"".join(out)) < damaged_end:
-                self.damaged = None  # it did not reach the daemon: damage a later one
+            if out:
+                self._write_all(b"".join(out))
         port.close()
 
-    def _write(self, data: bytes) -> int:
-        # The master is non-blocking (for the reads above). When the daemon stalls (a loaded
-        # host) the pty's buffer fills: what does not fit is dropped, as the fake's own link
-        # (drivers.pty_link) and a real line do. Returns the bytes written.
-        try:
-            return os.write(self.master, data)
-        except BlockingIOError:
-            return 0
+    def _write_all(self, data: bytes) -> None:
+        # The master is non-blocking (for the reads above): when the daemon stalls (a loaded
+        # host) the pty's buffer fills and a write takes part of the bytes or none. Wait for
+        # room, so every line this proxy passes on (the damaged one above all) reaches the
+        # daemon whole; meanwhile the fake's own link fills and drops, as a real line would.
+        while data and not self.stop.is_set():
+            try:
+                data = data[os.write(self.master, data):]
+            except BlockingIOError:
+                select.select([], [self.master], [], 0.05)
 
     def close(self) -> None:
         self.stop.set()
