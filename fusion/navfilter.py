@@ -37,7 +37,7 @@ from fusion.horizon import YAW_GYRO
 from fusion.integrity import SOURCES, AidSource
 from fusion.odometry import axle_speed, imu_velocity
 from fusion.pipeline_config import PipelineConfig
-from fusion.rotation import euler_quat, quat_mul, quat_to_dcm
+from fusion.rotation import euler_quat, quat_mul, quat_to_dcm, turned_offset
 from fusion.start import fit_speed, level
 from fusion.strapdown import Strapdown
 from fusion.unseen_heading import UnseenHeading
@@ -599,11 +599,9 @@ class NavFilter:
         # The dead reckoning carried the road contact under the rear axle; the IMU sits
         # ``lever`` from it, turned with the truck: in a 40° curve 1.2 m ahead moves it 0.8 m
         # more than the axle's path.
-        c1 = quat_to_dcm(nav.qw, nav.qx, nav.qy, nav.qz)
-        rx, ry, rz = lever_m(self.config.vehicle)
-        north = dr.north_m + (c1[0] - c0[0]) * rx + (c1[1] - c0[1]) * ry + (c1[2] - c0[2]) * rz
-        east = dr.east_m + (c1[3] - c0[3]) * rx + (c1[4] - c0[4]) * ry + (c1[5] - c0[5]) * rz
-        down = dr.down_m + (c1[6] - c0[6]) * rx + (c1[7] - c0[7]) * ry + (c1[8] - c0[8]) * rz
+        dn, de, dd = turned_offset(c0, quat_to_dcm(nav.qw, nav.qx, nav.qy, nav.qz),
+                                   lever_m(self.config.vehicle))
+        north, east, down = dr.north_m + dn, dr.east_m + de, dr.down_m + dd
         nav.moved_to(nav.lat + north / (nav.rm + nav.h),
                      nav.lon + east / ((nav.rn + nav.h) * math.cos(nav.lat)), nav.h - down)
         # What the dead reckoning cannot know grows the covariance.

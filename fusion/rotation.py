@@ -41,6 +41,15 @@ def quat_to_dcm(qw: float, qx: float, qy: float, qz: float) -> Dcm:
             2.0 * (qx * qz - qw * qy), 2.0 * (qy * qz + qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy))
 
 
+def turned_offset(c0: Dcm, c1: Dcm, r: Vec3) -> Vec3:
+    """(C1 - C0) r: how far a point fixed at ``r`` in the body (a lever arm) moves in the
+    navigation frame while the attitude goes from ``c0`` to ``c1``."""
+    rx, ry, rz = r
+    return ((c1[0] - c0[0]) * rx + (c1[1] - c0[1]) * ry + (c1[2] - c0[2]) * rz,
+            (c1[3] - c0[3]) * rx + (c1[4] - c0[4]) * ry + (c1[5] - c0[5]) * rz,
+            (c1[6] - c0[6]) * rx + (c1[7] - c0[7]) * ry + (c1[8] - c0[8]) * rz)
+
+
 def rotvec_quat(x: float, y: float, z: float) -> Quat:
     """Quaternion of a rotation vector; a series below 0.01 rad (exact to rounding there)."""
     a2 = x * x + y * y + z * z

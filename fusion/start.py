@@ -48,7 +48,7 @@ from fusion.ekf import A0, BA0, BG0, BK, EK, P0, SC, V0, ErrorStateEkf
 from fusion.navstate import Prior, SavedState
 from fusion.odometry import axle_speed, imu_velocity
 from fusion.pipeline_config import PipelineConfig
-from fusion.rotation import euler_quat, quat_euler, quat_to_dcm
+from fusion.rotation import euler_quat, quat_euler, quat_to_dcm, turned_offset
 from fusion.strapdown import Strapdown
 
 log = logging.getLogger(__name__)
@@ -590,9 +590,7 @@ class Initialiser:
         # curve, ω_z · window · 1.2 m across the track).
         c0 = quat_to_dcm(*euler_quat(roll, pitch, heading0))
         rx, ry, rz = lever
-        dn = (c[0] - c0[0]) * rx + (c[1] - c0[1]) * ry + (c[2] - c0[2]) * rz
-        de = (c[3] - c0[3]) * rx + (c[4] - c0[4]) * ry + (c[5] - c0[5]) * rz
-        dd = (c[6] - c0[6]) * rx + (c[7] - c0[7]) * ry + (c[8] - c0[8]) * rz
+        dn, de, dd = turned_offset(c0, c, lever)
         lat += dn / (rm + h0)
         lon += de / ((rn + h0) * math.cos(lat0))
         h -= dd
