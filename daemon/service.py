@@ -191,7 +191,8 @@ def _scale_clocks(readers: dict[str, Reader], scale: TimeScale) -> None:
         if isinstance(c, CounterClock):
             reader.clock = CounterClock(  # type: ignore[attr-defined]
                 c.nominal_rate_hz * scale.factor, window_s=c.window_s, latency_s=c.latency_s,
-                learn_rate=c.learn_rate, rate_window_s=c.rate_window_s)
+                learn_rate=c.learn_rate, rate_window_s=c.rate_window_s, wrap=c.wrap,
+                wrap_hold_s=c.wrap_hold_s)
 
 
 class Service:

@@ -73,7 +73,7 @@ class WheelReader(DeviceReader[list[Frame], WheelSample]):
         mod = codec.counter_modulus or 2**62
         super().__init__(f"wheels:{interface}:{channel}", codec.stats,
                          CounterClock(1.0 / codec.cycle_time_s, learn_rate=True,
-                                      latency_s=FRAME_WIRE_S),
+                                      latency_s=FRAME_WIRE_S, wrap=codec.counter_modulus),
                          counter_modulus=mod, max_step=max(1, mod // 2),
                          backoff_initial_s=backoff_initial_s, backoff_max_s=backoff_max_s)
         self._bus: Any = None

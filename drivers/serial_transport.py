@@ -93,7 +93,8 @@ class DmarsReader(SerialReader[ImuSample]):
         baud = baudrate or lay.baudrate
         frame_s = lay.length * 10 / baud  # start + 8 data + stop bits per byte
         super().__init__(f"imu:{port}", port, baud, self.codec.stats,
-                         CounterClock(lay.rate_hz, latency_s=frame_s), exclusive=exclusive,
+                         CounterClock(lay.rate_hz, latency_s=frame_s, wrap=lay.counter_modulus),
+                         exclusive=exclusive,
                          raw_sink=raw_sink, counter_modulus=lay.counter_modulus,
                          max_step=lay.max_gap)
 
@@ -143,7 +144,8 @@ class KvhReader(SerialReader[YawGyroSample]):
         baud = baudrate or codec.baudrate
         super().__init__(f"yaw_gyro:{port}", port, baud, codec.stats,
                          CounterClock(codec.rate_hz, learn_rate=True,
-                                      latency_s=codec.line_bytes * 10 / baud),
+                                      latency_s=codec.line_bytes * 10 / baud,
+                                      wrap=4 if self._sequenced else 0),
                          exclusive=exclusive, raw_sink=raw_sink)
         self._index = 0
         self._last_counter = -1

@@ -14,12 +14,21 @@ can drift apart (``max_drift``, once the rate is known) unless the rise holds fo
 both clocks, so a stall longer than the window does not date its backlog by its receipt either,
 while samples that were lost (a counter-less device's line count falls short) still move it.
 
+A small rolling counter (a wheel node's 4 bits) hides a loss of whole wraps: 320 frames lost in
+a stall look like none, the index falls 320 short, and the prompt frames after it come late by
+exactly 3.2 s, which the cap takes for a late burst. Batches that keep coming late by about a
+whole number ``m`` of wraps (``wrap`` samples) for ``wrap_hold_s`` of both clocks are prompt
+frames after such a loss, not a burst (which drains back to the cap): the index moves on by
+``m * wrap`` there and then. A shift made wrongly would cost nothing lasting: the offset falls
+by as much as the index rose, and a fall is always taken.
+
 When the device rate is only nominal (KVH ±3 %, wheel node crystal), ``learn_rate`` fits it
 over a long window, as the slope of the lower envelope too: through the least-delayed sample of
 each of several stretches (a Theil-Sen line, so a stretch that was all backlog does not tilt
 it). A least-squares line through every receipt leans towards a stall's late samples: host
 stalls of 0.4-5 s put ±1.2 % into the rate (the stalls of ``tests/drivers``' clock test), and
-with it into every wheel speed.
+with it into every wheel speed. A fit is taken only when its stretches' least delays lie on one
+line: a step between them is a loss, not a rate.
 """
 
 from __future__ import annotations
@@ -40,10 +49,13 @@ class CounterClock:
 
     #: Stretches of the rate window whose least-delayed samples the rate is fitted through.
     RATE_STRETCHES = 8
+    #: Spread of the stretches' least delays about the fitted line beyond which it is not taken.
+    RATE_STEP_S = 0.02
 
     def __init__(self, rate_hz: float, *, window_s: float = 2.0, latency_s: float = 0.0,
                  learn_rate: bool = False, rate_window_s: float = 20.0,
-                 refit_s: float = 1.0, max_drift: float = 1e-3) -> None:
+                 refit_s: float = 1.0, max_drift: float = 1e-3, wrap: int = 0,
+                 wrap_hold_s: float = 0.25) -> None:
         self.nominal_rate_hz = rate_hz
         self.rate_hz = rate_hz
         self.window_s = window_s
@@ -55,6 +67,11 @@ class CounterClock:
         # times a crystal's tolerance, far more than a learnt rate is still off by; a lost
         # line (a counter-less device's index one short, 10 ms) is absorbed within 10 s.
         self.max_drift = max_drift
+        self.wrap = wrap  # the device counter's modulus in samples (0: none or never aliased)
+        self.wrap_hold_s = wrap_hold_s
+        self._shift = 0  # samples lost in whole wraps, added to every index
+        # (host time, index, least lateness) of a stretch of batches late by a wrap or more
+        self._late: tuple[float, int, float] | None = None
         self._rate_known = not learn_rate
         self._anchors: deque[tuple[float, int]] = deque()  # (host time, index), one per batch
         # (index, host time - index / rate) with increasing second element: its head is the
@@ -73,6 +90,7 @@ class CounterClock:
         self._envelope.clear()
         self._pin = None
         self._above = None
+        self._late = None
 
     def _push_envelope(self, host_t: float, index: int) -> None:
         env = self._envelope
@@ -101,11 +119,39 @@ class CounterClock:
         slope = float(np.median((il[None, :] - il[:, None])[pairs] / dh[pairs]))
         if not 0.8 * self.nominal_rate_hz < slope < 1.2 * self.nominal_rate_hz:
             return
+        # The stretches' least delays on one line: a step between them is samples lost (a
+        # line count short, counter wraps hidden) or a stretch that was all backlog, and a
+        # line fitted across it is off by the step over the window (a 0.4 s step: 9 %).
+        resid = hl - il / slope
+        spread = float(resid.max() - resid.min())
+        if spread > self.RATE_STEP_S:
+            return
         self.rate_hz = slope
         self._rate_known = True
         self._envelope.clear()  # its values depend on the rate
         for hh, ii in self._anchors:
             self._push_envelope(hh, ii)
+
+    def _wraps_lost(self, host_t: float, last: int, pin: tuple[int, float]) -> int:
+        """Samples lost in whole counter wraps before batch ``last`` (see the module
+        docstring), once its stretch of late batches has held; else 0."""
+        rate = self.rate_hz
+        period = self.wrap / rate
+        late = host_t - pin[1] - (last - pin[0]) / rate  # behind the last stamp's offset
+        s = self._late
+        if late < 0.75 * period:
+            self._late = None
+            return 0
+        if s is None:
+            self._late = (host_t, last, late)
+            return 0
+        least = min(s[2], late)
+        if host_t - s[0] < self.wrap_hold_s or last - s[1] < self.wrap_hold_s * rate:
+            self._late = (s[0], s[1], least)
+            return 0
+        self._late = None
+        m = round(least / period)
+        return m * self.wrap if abs(least - m * period) < 0.25 * period else 0
 
     def stamp(self, index: Sequence[int], host_t: float) -> list[float]:
         """Times of samples ``index`` (ascending) all received by ``host_t``.
@@ -115,8 +161,18 @@ class CounterClock:
         """
         if not len(index):
             return []
-        last = int(index[-1])
+        shift = self._shift
+        last = int(index[-1]) + shift
         anchors = self._anchors
+        pin = self._pin
+        if self.wrap and pin is not None:
+            lost = self._wraps_lost(host_t, last, pin)
+            if lost:
+                shift = self._shift = shift + lost
+                last += lost
+                # the receipts before pair other indices with host time (as below)
+                anchors.clear()
+                self._above = None
         anchors.append((host_t, last))
         span = max(self.window_s, self.rate_window_s if self.learn_rate else 0.0) * self.rate_hz
         while len(anchors) > 2 and last - anchors[0][1] > span:
@@ -129,7 +185,6 @@ class CounterClock:
         while env[0][0] < oldest:
             env.popleft()
         offset, rate, latency = env[0][1], self.rate_hz, self.latency_s
-        pin = self._pin
         if pin is not None:
             # The last sample's time at most the clocks' drift later than the last batch's
             # time and the samples between: a faster rise is a late burst, not the clock...
@@ -154,7 +209,10 @@ class CounterClock:
         self._pin = (last, offset + last / rate)
         floor = self._last_t
         # never earlier than what was already published: time stamps are monotonic per device
-        t = [max(offset + i / rate - latency, floor) for i in index]
+        if shift:
+            t = [max(offset + (i + shift) / rate - latency, floor) for i in index]
+        else:
+            t = [max(offset + i / rate - latency, floor) for i in index]
         self._last_t = t[-1]
         return t
 

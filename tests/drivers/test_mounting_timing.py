@@ -178,3 +178,52 @@ def test_counter_clock_follows_samples_lost_in_a_stall() -> None:
     spread = np.array(errors) - np.median(errors)
     assert np.max(np.abs(spread)) < 5e-3, (spread.min(), spread.max())
     assert np.max(np.abs(np.array(rates) / 100.3 - 1.0)) < 1e-3, (min(rates), max(rates))
+
+
+@pytest.mark.parametrize(("lost", "stalls"), [
+    (320, [(30.0, 3.5), (45.0, 5.0)]),  # 20 wraps of a 4-bit counter: the run 12 stall
+    (16, [(30.0, 1.9), (45.0, 0.4)]),   # one wrap
+])
+def test_counter_clock_restores_whole_counter_wraps_lost_in_a_stall(
+        lost: int, stalls: list[tuple[float, float]]) -> None:
+    """A 4-bit rolling counter that lost whole wraps in a stall reads as if nothing was lost:
+    the index falls ``lost`` short, and the prompt frames after it come ``lost / rate`` late.
+    Within half a second of each stall the index has moved on by the lost wraps and the stamps
+    are on the device's time again (within a few ms). The rise was taken for a late burst and
+    capped for two windows of the clock and more: the wheels stamped 3.2 s early for 9.4 s."""
+    clock = CounterClock(100.0, learn_rate=True, wrap=16)
+    errors, rates = [], []
+    for idx, host, true_t in _stalled_reads(100.3, stalls, 70.0, 9, lost=lost):
+        got = np.array(clock.stamp(idx, host))
+        after = [true_t[0] - 500.0 - (s + d) for s, d in stalls]
+        if true_t[0] > 525.0:
+            rates.append(clock.rate_hz)
+            if not any(-d - 0.1 < a < 0.5 for a, (_, d) in zip(after, stalls, strict=True)):
+                errors.extend(got - true_t)
+    spread = np.array(errors) - np.median(errors)
+    assert np.max(np.abs(spread)) < 5e-3, (spread.min(), spread.max())
+    assert np.max(np.abs(np.array(rates) / 100.3 - 1.0)) < 1e-3, (min(rates), max(rates))
+
+
+@pytest.mark.parametrize("lost", [0, 40])
+def test_a_small_counters_clock_keeps_bursts_and_partial_losses_as_before(lost: int) -> None:
+    """With ``wrap`` set, a stall's late burst (nothing lost) keeps its stamps on the device's
+    grid, and a loss that is no whole number of wraps (40 of 16) still moves the offset by the
+    capped rise's own rule: two windows of the clock after each stall the stamps are within a
+    few ms. The learnt rate stays on the true one: with a loss in each of two stalls 8 s apart
+    the rate fitted across the second step came out 9 % slow."""
+    stalls = [(30.0, 1.9), (38.0, 0.4), (45.0, 5.0), (52.0, 0.4), (53.0, 1.2)]
+    clock = CounterClock(100.0, learn_rate=True, wrap=16)
+    errors, rates = [], []
+    for idx, host, true_t in _stalled_reads(100.3, stalls, 70.0, 10, lost=lost):
+        got = np.array(clock.stamp(idx, host))
+        after = [true_t[0] - 500.0 - (s + d) for s, d in stalls]
+        settle = 5.0 if lost else 0.0
+        if true_t[0] > 525.0:
+            rates.append(clock.rate_hz)
+            if not any(-d - 0.1 < a < settle for a, (_, d) in zip(after, stalls, strict=True)):
+                errors.extend(got - true_t)
+    spread = np.array(errors) - np.median(errors)
+    assert np.max(np.abs(spread)) < 5e-3, (spread.min(), spread.max())
+    assert np.max(np.abs(np.array(rates) / 100.3 - 1.0)) < 1e-3, (min(rates), max(rates))
+
