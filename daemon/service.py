@@ -189,10 +189,7 @@ def _scale_clocks(readers: dict[str, Reader], scale: TimeScale) -> None:
     for reader in readers.values():
         c = getattr(reader, "clock", None)
         if isinstance(c, CounterClock):
-            reader.clock = CounterClock(  # type: ignore[attr-defined]
-                c.nominal_rate_hz * scale.factor, window_s=c.window_s, latency_s=c.latency_s,
-                learn_rate=c.learn_rate, rate_window_s=c.rate_window_s, wrap=c.wrap,
-                wrap_hold_s=c.wrap_hold_s)
+            reader.clock = c.rescaled(scale.factor)  # type: ignore[attr-defined]
 
 
 class Service:

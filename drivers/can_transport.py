@@ -40,6 +40,10 @@ from fusion.measurements import WheelSample
 
 log = logging.getLogger(__name__)
 
+#: How far the wheel node's frame rate may be from the DBC's cycle time: a crystal's 100 ppm,
+#: ten times over. A fitted rate is taken only when it is better than that.
+WHEEL_RATE_TOLERANCE = 1e-3
+
 CAN_ERR_BUSOFF = 0x40  # SocketCAN error-class bit in an error frame's identifier
 
 #: A received frame: (host receipt time, arbitration id, extended id, payload).
@@ -73,7 +77,8 @@ class WheelReader(DeviceReader[list[Frame], WheelSample]):
         mod = codec.counter_modulus or 2**62
         super().__init__(f"wheels:{interface}:{channel}", codec.stats,
                          CounterClock(1.0 / codec.cycle_time_s, learn_rate=True,
-                                      latency_s=FRAME_WIRE_S, wrap=codec.counter_modulus),
+                                      latency_s=FRAME_WIRE_S, wrap=codec.counter_modulus,
+                                      rate_tolerance=WHEEL_RATE_TOLERANCE),
                          counter_modulus=mod, max_step=max(1, mod // 2),
                          backoff_initial_s=backoff_initial_s, backoff_max_s=backoff_max_s)
         self._bus: Any = None

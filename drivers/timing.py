@@ -28,7 +28,9 @@ each of several stretches (a Theil-Sen line, so a stretch that was all backlog d
 it). A least-squares line through every receipt leans towards a stall's late samples: host
 stalls of 0.4-5 s put ±1.2 % into the rate (the stalls of ``tests/drivers``' clock test), and
 with it into every wheel speed. A fit is taken only when its stretches' least delays lie on one
-line: a step between them is a loss, not a rate.
+line (a step between them is a loss, not a rate), the first only when it beats the nominal's
+tolerance, a later one only when it spans about as long as the last one taken: on a busy host a
+line through the few seconds after the anchors were cleared came out 0.3-0.7 % off.
 """
 
 from __future__ import annotations
@@ -51,11 +53,13 @@ class CounterClock:
     RATE_STRETCHES = 8
     #: Spread of the stretches' least delays about the fitted line beyond which it is not taken.
     RATE_STEP_S = 0.02
+    #: Seconds in which the span a refit needs halves.
+    RATE_AGEING_S = 60.0
 
     def __init__(self, rate_hz: float, *, window_s: float = 2.0, latency_s: float = 0.0,
                  learn_rate: bool = False, rate_window_s: float = 20.0,
                  refit_s: float = 1.0, max_drift: float = 1e-3, wrap: int = 0,
-                 wrap_hold_s: float = 0.25) -> None:
+                 wrap_hold_s: float = 0.25, rate_tolerance: float = 0.03) -> None:
         self.nominal_rate_hz = rate_hz
         self.rate_hz = rate_hz
         self.window_s = window_s
@@ -73,6 +77,9 @@ class CounterClock:
         # (host time, index, least lateness) of a stretch of batches late by a wrap or more
         self._late: tuple[float, int, float] | None = None
         self._rate_known = not learn_rate
+        # How far off the nominal rate may be (a crystal's tolerance, a datasheet's)
+        self.rate_tolerance = rate_tolerance
+        self._fit_span, self._fit_t = 0.0, -np.inf  # of the rate fit last taken
         self._anchors: deque[tuple[float, int]] = deque()  # (host time, index), one per batch
         # (index, host time - index / rate) with increasing second element: its head is the
         # minimum over the window.
@@ -83,6 +90,15 @@ class CounterClock:
         self._above: tuple[float, int] | None = None  # (host time, index) the rise began
         self._last_fit = -np.inf
         self._last_t = -np.inf
+
+    def rescaled(self, factor: float) -> CounterClock:
+        """A new clock like this one for a device running ``factor`` times as fast (the
+        bench's time scale): every setting kept, nothing learnt."""
+        return CounterClock(self.nominal_rate_hz * factor, window_s=self.window_s,
+                            latency_s=self.latency_s, learn_rate=self.learn_rate,
+                            rate_window_s=self.rate_window_s, refit_s=self.refit_s,
+                            max_drift=self.max_drift, wrap=self.wrap,
+                            wrap_hold_s=self.wrap_hold_s, rate_tolerance=self.rate_tolerance)
 
     def reset(self) -> None:
         """The counter restarted or jumped: forget the fit (the rate estimate stays)."""
@@ -126,6 +142,19 @@ class CounterClock:
         spread = float(resid.max() - resid.min())
         if spread > self.RATE_STEP_S:
             return
+        # The first rate is taken when it is better than the nominal (the slope is off by
+        # about twice the spread over the span); a later one when it spans about as long as
+        # the last one taken: after the anchors were cleared (a loss), a line through a few
+        # seconds of a busy host's receipts was 0.3-0.7 % off and stayed in the wheel speeds
+        # for the next 20 s. The span needed halves each RATE_AGEING_S since.
+        fit_span = float(hl[-1] - hl[0])
+        if not self._rate_known:
+            if 2.0 * max(spread, 1e-3) / fit_span > self.rate_tolerance:
+                return
+        elif fit_span < 0.9 * self._fit_span * 0.5 ** ((host_t - self._fit_t)
+                                                       / self.RATE_AGEING_S):
+            return
+        self._fit_span, self._fit_t = fit_span, host_t
         self.rate_hz = slope
         self._rate_known = True
         self._envelope.clear()  # its values depend on the rate

@@ -227,3 +227,48 @@ def test_a_small_counters_clock_keeps_bursts_and_partial_losses_as_before(lost: 
     assert np.max(np.abs(spread)) < 5e-3, (spread.min(), spread.max())
     assert np.max(np.abs(np.array(rates) / 100.3 - 1.0)) < 1e-3, (min(rates), max(rates))
 
+
+def _busy_reads(true_rate: float, seconds: float, seed: int, lost_at_s: float, lost: int
+                ) -> list[tuple[list[int], float, float]]:
+    """Reads of a device on a busy host: each sample a jittery millisecond or two late, plus
+    0-15 ms for stretches of 0.5-3 s (the host's load comes and goes); ``lost`` samples
+    missing at ``lost_at_s`` (the count short). (indices, receipt time, true time) per read."""
+    rng = np.random.default_rng(seed)
+    edges = np.cumsum(rng.uniform(0.5, 3.0, 400))
+    extra = rng.uniform(0.0, 0.015, 400)
+    reads = []
+    for i in range(int(seconds * true_rate)):
+        t = i / true_rate
+        short = lost if i >= int(lost_at_s * true_rate) else 0
+        busy = float(extra[np.searchsorted(edges, t)])
+        reads.append(([i - short], 100.0 + t + 0.001 + rng.exponential(0.001) + busy, t))
+    return reads
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_busy_hosts_short_fits_never_replace_a_rate(seed: int) -> None:
+    """A wheel node (crystal tolerance 1e-3) on a busy host, 40 samples lost at 25 s (the
+    anchors cleared): the rate stays within 0.4 % of the true one throughout (15 ms of load
+    over the 20 s window). When every fit was taken, the first ones and those through the few
+    seconds after the loss included, it came out 6-12 % off."""
+    clock = CounterClock(100.0, learn_rate=True, rate_tolerance=1e-3)
+    errors = []
+    for idx, host, _ in _busy_reads(100.02, 60.0, seed, lost_at_s=25.0, lost=40):
+        clock.stamp(idx, host)
+        errors.append(clock.rate_hz / 100.02 - 1.0)
+    assert np.max(np.abs(errors)) < 4e-3, (min(errors), max(errors))
+
+
+def test_a_rescaled_clock_keeps_every_setting() -> None:
+    """The bench's time scale makes a new clock per reader: all it was built with, kept (the
+    wheel node's wrap and tolerance: a copy that named each setting lost those it did not)."""
+    clock = CounterClock(100.0, window_s=1.5, latency_s=2e-4, learn_rate=True,
+                         rate_window_s=12.0, refit_s=0.5, max_drift=2e-3, wrap=16,
+                         wrap_hold_s=0.3, rate_tolerance=1e-3)
+    clock.stamp([1, 2], 10.0)
+    scaled = clock.rescaled(3.0)
+    assert scaled.nominal_rate_hz == scaled.rate_hz == 300.0
+    fresh = CounterClock(300.0, window_s=1.5, latency_s=2e-4, learn_rate=True,
+                         rate_window_s=12.0, refit_s=0.5, max_drift=2e-3, wrap=16,
+                         wrap_hold_s=0.3, rate_tolerance=1e-3)
+    assert repr(vars(scaled)) == repr(vars(fresh))
