@@ -93,7 +93,10 @@ class DmarsReader(SerialReader[ImuSample]):
         baud = baudrate or lay.baudrate
         frame_s = lay.length * 10 / baud  # start + 8 data + stop bits per byte
         super().__init__(f"imu:{port}", port, baud, self.codec.stats,
-                         CounterClock(lay.rate_hz, latency_s=frame_s, wrap=lay.counter_modulus),
+                         # a 32-bit counter never wraps over a loss; a 7-bit one may
+                         CounterClock(lay.rate_hz, latency_s=frame_s,
+                                      wrap=lay.counter_modulus if lay.counter_modulus <= 1 << 16
+                                      else 0),
                          exclusive=exclusive,
                          raw_sink=raw_sink, counter_modulus=lay.counter_modulus,
                          max_step=lay.max_gap)
@@ -135,6 +138,8 @@ class KvhReader(SerialReader[YawGyroSample]):
                  silence_s: float = 0.5, raw_sink: RawSink | None = None,
                  exclusive: bool = True, range_deg_s: float = DEFAULT_RANGE_DEG_S) -> None:
         self.codec = codec = make_kvh_codec(preset, mode, range_deg_s=range_deg_s)
+        # The binary words' 2-bit counter wraps every 4 words: far too fast to tell a loss of
+        # whole wraps from jitter (CounterClock's wrap); the capped rise takes such a loss.
         self._sequenced = isinstance(codec, DspBinaryCodec)
         self.mode = KvhMode(mode)
         self.mounting = mounting or Mounting()
@@ -144,8 +149,7 @@ class KvhReader(SerialReader[YawGyroSample]):
         baud = baudrate or codec.baudrate
         super().__init__(f"yaw_gyro:{port}", port, baud, codec.stats,
                          CounterClock(codec.rate_hz, learn_rate=True,
-                                      latency_s=codec.line_bytes * 10 / baud,
-                                      wrap=4 if self._sequenced else 0),
+                                      latency_s=codec.line_bytes * 10 / baud),
                          exclusive=exclusive, raw_sink=raw_sink)
         self._index = 0
         self._last_counter = -1

@@ -17,20 +17,24 @@ while samples that were lost (a counter-less device's line count falls short) st
 A small rolling counter (a wheel node's 4 bits) hides a loss of whole wraps: 320 frames lost in
 a stall look like none, the index falls 320 short, and the prompt frames after it come late by
 exactly 3.2 s, which the cap takes for a late burst. Batches that keep coming late by about a
-whole number ``m`` of wraps (``wrap`` samples) for ``wrap_hold_s`` of both clocks are prompt
-frames after such a loss, not a burst (which drains back to the cap): the index moves on by
-``m * wrap`` there and then. A shift made wrongly would cost nothing lasting: the offset falls
-by as much as the index rose, and a fall is always taken.
+whole number ``m`` of wraps (``wrap`` samples, at least 0.1 s) for ``wrap_hold_s`` of both
+clocks are prompt frames after such a loss, not a burst (which drains back to the cap): the
+index moves on by ``m * wrap`` there and then. A shift made wrongly — a queue that stays that
+late for that long with nothing lost — stamps its samples that much late until it drains; then
+the offset falls back (a fall is always taken) and the stamps stay put (they never go back)
+until the device's time catches up. The check needs a wrap of 20 ms or more (a tolerance
+above receipt jitter) and a rate that is off by little over the window.
 
 When the device rate is only nominal (KVH ±3 %, wheel node crystal), ``learn_rate`` fits it
 over a long window, as the slope of the lower envelope too: through the least-delayed sample of
 each of several stretches (a Theil-Sen line, so a stretch that was all backlog does not tilt
 it). A least-squares line through every receipt leans towards a stall's late samples: host
 stalls of 0.4-5 s put ±1.2 % into the rate (the stalls of ``tests/drivers``' clock test), and
-with it into every wheel speed. A fit is taken only when its stretches' least delays lie on one
-line (a step between them is a loss, not a rate), the first only when it beats the nominal's
-tolerance, a later one only when it spans about as long as the last one taken: on a busy host a
-line through the few seconds after the anchors were cleared came out 0.3-0.7 % off.
+with it into every wheel speed. Each fit is scored by how far its stretches' least delays lie
+off its line over its span (a step between them, a loss, spreads them too); the first is taken
+only when it beats the nominal's tolerance (``rate_tolerance``), a later one only when it scores
+as well as the last one taken: on a busy host a line through the few seconds after the anchors
+were cleared came out 0.3-0.7 % off.
 """
 
 from __future__ import annotations
@@ -51,10 +55,14 @@ class CounterClock:
 
     #: Stretches of the rate window whose least-delayed samples the rate is fitted through.
     RATE_STRETCHES = 8
-    #: Spread of the stretches' least delays about the fitted line beyond which it is not taken.
-    RATE_STEP_S = 0.02
-    #: Seconds in which the span a refit needs halves.
+    #: The shortest counter period (wrap / rate, s) the whole-wrap check works with.
+    WRAP_MIN_S = 0.02
+    #: Lateness (s) below which no loss of wraps is looked for, whatever the wrap.
+    WRAP_LATE_MIN_S = 0.1
+    #: Seconds in which the score a refit must reach doubles.
     RATE_AGEING_S = 60.0
+    #: The least spread a fit's score assumes: a millisecond of receipt jitter.
+    RATE_FLOOR_S = 1e-3
 
     def __init__(self, rate_hz: float, *, window_s: float = 2.0, latency_s: float = 0.0,
                  learn_rate: bool = False, rate_window_s: float = 20.0,
@@ -71,15 +79,20 @@ class CounterClock:
         # times a crystal's tolerance, far more than a learnt rate is still off by; a lost
         # line (a counter-less device's index one short, 10 ms) is absorbed within 10 s.
         self.max_drift = max_drift
+        if wrap and wrap / rate_hz < self.WRAP_MIN_S:
+            raise ValueError(f"a counter wrapping every {wrap / rate_hz * 1e3:.1f} ms cannot "
+                             f"be told from receipt jitter (wrap=0 for this device)")
         self.wrap = wrap  # the device counter's modulus in samples (0: none or never aliased)
         self.wrap_hold_s = wrap_hold_s
         self._shift = 0  # samples lost in whole wraps, added to every index
-        # (host time, index, least lateness) of a stretch of batches late by a wrap or more
+        # (host time, index, least lateness) of a stretch of batches late by most of a wrap
         self._late: tuple[float, int, float] | None = None
         self._rate_known = not learn_rate
         # How far off the nominal rate may be (a crystal's tolerance, a datasheet's)
         self.rate_tolerance = rate_tolerance
-        self._fit_span, self._fit_t = 0.0, -np.inf  # of the rate fit last taken
+        # the score (relative rate error bound) of the rate fit last taken, and when
+        self._fit_score = rate_tolerance if learn_rate else 0.0
+        self._fit_t = -np.inf
         self._anchors: deque[tuple[float, int]] = deque()  # (host time, index), one per batch
         # (index, host time - index / rate) with increasing second element: its head is the
         # minimum over the window.
@@ -101,7 +114,8 @@ class CounterClock:
                             wrap_hold_s=self.wrap_hold_s, rate_tolerance=self.rate_tolerance)
 
     def reset(self) -> None:
-        """The counter restarted or jumped: forget the fit (the rate estimate stays)."""
+        """The counter restarted or jumped: forget the fit (the rate estimate, its score and
+        the index shift stay: the index is the reader's, it goes on counting)."""
         self._anchors.clear()
         self._envelope.clear()
         self._pin = None
@@ -135,40 +149,40 @@ class CounterClock:
         slope = float(np.median((il[None, :] - il[:, None])[pairs] / dh[pairs]))
         if not 0.8 * self.nominal_rate_hz < slope < 1.2 * self.nominal_rate_hz:
             return
-        # The stretches' least delays on one line: a step between them is samples lost (a
-        # line count short, counter wraps hidden) or a stretch that was all backlog, and a
-        # line fitted across it is off by the step over the window (a 0.4 s step: 9 %).
         resid = hl - il / slope
         spread = float(resid.max() - resid.min())
-        if spread > self.RATE_STEP_S:
+        # The stretches' least delays lie on one line, within ``spread``: the rate's error is
+        # within a few times the spread over the span (the fit's score). A step between them
+        # (samples lost, counter wraps hidden, a stretch all backlog) tilts a line by the step
+        # over the window (a 0.4 s step: 9 %) and spreads it as much. The first fit is taken
+        # when it beats the nominal's tolerance, a later one when it scores as well as the one
+        # taken (the bar doubling each RATE_AGEING_S since): after the anchors were cleared (a
+        # loss), a line through a few seconds of a busy host's receipts came out 0.3-0.7 % off
+        # and stayed in the wheel speeds for the next 20 s.
+        score = 3.0 * max(spread, self.RATE_FLOOR_S) / float(hl[-1] - hl[0])
+        bar = self._fit_score
+        if self._rate_known:
+            bar *= 2.0 ** min((host_t - self._fit_t) / self.RATE_AGEING_S, 30.0)
+        if score > bar:
             return
-        # The first rate is taken when it is better than the nominal (the slope is off by
-        # about twice the spread over the span); a later one when it spans about as long as
-        # the last one taken: after the anchors were cleared (a loss), a line through a few
-        # seconds of a busy host's receipts was 0.3-0.7 % off and stayed in the wheel speeds
-        # for the next 20 s. The span needed halves each RATE_AGEING_S since.
-        fit_span = float(hl[-1] - hl[0])
-        if not self._rate_known:
-            if 2.0 * max(spread, 1e-3) / fit_span > self.rate_tolerance:
-                return
-        elif fit_span < 0.9 * self._fit_span * 0.5 ** ((host_t - self._fit_t)
-                                                       / self.RATE_AGEING_S):
-            return
-        self._fit_span, self._fit_t = fit_span, host_t
+        self._fit_score, self._fit_t = score, host_t
         self.rate_hz = slope
         self._rate_known = True
         self._envelope.clear()  # its values depend on the rate
         for hh, ii in self._anchors:
             self._push_envelope(hh, ii)
 
-    def _wraps_lost(self, host_t: float, last: int, pin: tuple[int, float]) -> int:
+    def _lost_in_wraps(self, host_t: float, last: int, pin: tuple[int, float]) -> int:
         """Samples lost in whole counter wraps before batch ``last`` (see the module
         docstring), once its stretch of late batches has held; else 0."""
         rate = self.rate_hz
         period = self.wrap / rate
         late = host_t - pin[1] - (last - pin[0]) / rate  # behind the last stamp's offset
         s = self._late
-        if late < 0.75 * period:
+        # a rate off by its score drifts the offset over the window: it must stay well
+        # inside the quarter wrap a lateness is matched to
+        if (late < max(0.75 * period, self.WRAP_LATE_MIN_S)
+                or self._fit_score * self.window_s > 0.125 * period):
             self._late = None
             return 0
         if s is None:
@@ -195,7 +209,7 @@ class CounterClock:
         anchors = self._anchors
         pin = self._pin
         if self.wrap and pin is not None:
-            lost = self._wraps_lost(host_t, last, pin)
+            lost = self._lost_in_wraps(host_t, last, pin)
             if lost:
                 shift = self._shift = shift + lost
                 last += lost
@@ -217,7 +231,9 @@ class CounterClock:
         if pin is not None:
             # The last sample's time at most the clocks' drift later than the last batch's
             # time and the samples between: a faster rise is a late burst, not the clock...
-            drift = self.max_drift if self._rate_known else 0.2
+            # (until a rate is fitted, the nominal's: off by up to its tolerance)
+            drift = self.max_drift if self._rate_known else max(self.max_drift,
+                                                                 2.0 * self.rate_tolerance)
             cap = pin[1] + (1.0 + drift) * max(last - pin[0], 0) / rate - last / rate
             if offset <= cap:
                 self._above = None

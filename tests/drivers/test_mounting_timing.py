@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import inspect
+
 import numpy as np
 import pytest
 
@@ -208,10 +210,11 @@ def test_counter_clock_restores_whole_counter_wraps_lost_in_a_stall(
 @pytest.mark.parametrize("lost", [0, 40])
 def test_a_small_counters_clock_keeps_bursts_and_partial_losses_as_before(lost: int) -> None:
     """With ``wrap`` set, a stall's late burst (nothing lost) keeps its stamps on the device's
-    grid, and a loss that is no whole number of wraps (40 of 16) still moves the offset by the
-    capped rise's own rule: two windows of the clock after each stall the stamps are within a
-    few ms. The learnt rate stays on the true one: with a loss in each of two stalls 8 s apart
-    the rate fitted across the second step came out 9 % slow."""
+    grid, and an index short by no whole number of wraps (40 of 16: a count that does not
+    match the counter, as a counter-less device's) still moves the offset by the capped rise's
+    own rule: two windows of the clock after each stall the stamps are within a few ms. The
+    learnt rate stays on the true one: with a loss in each of two stalls 8 s apart the rate
+    fitted across the second step came out 9 % slow."""
     stalls = [(30.0, 1.9), (38.0, 0.4), (45.0, 5.0), (52.0, 0.4), (53.0, 1.2)]
     clock = CounterClock(100.0, learn_rate=True, wrap=16)
     errors, rates = [], []
@@ -246,29 +249,63 @@ def _busy_reads(true_rate: float, seconds: float, seed: int, lost_at_s: float, l
 
 
 @pytest.mark.parametrize("seed", range(4))
-def test_a_busy_hosts_short_fits_never_replace_a_rate(seed: int) -> None:
-    """A wheel node (crystal tolerance 1e-3) on a busy host, 40 samples lost at 25 s (the
-    anchors cleared): the rate stays within 0.4 % of the true one throughout (15 ms of load
-    over the 20 s window). When every fit was taken, the first ones and those through the few
-    seconds after the loss included, it came out 6-12 % off."""
+def test_a_busy_hosts_fits_never_replace_a_better_rate(seed: int) -> None:
+    """A wheel node (crystal tolerance 1e-3, 2e-4 off) on a busy host, 40 samples lost at 25 s
+    (the anchors cleared): the rate stays within 1.5e-3 of the true one throughout, the most a
+    chance trend of the load (15 ms across the 20 s window) puts into a line that looks
+    straight. When every fit was taken, the first ones and those through the few seconds after
+    the loss included, it came out 6-12 % off; when a later fit needed only to span about as
+    long, up to 3.6e-3."""
     clock = CounterClock(100.0, learn_rate=True, rate_tolerance=1e-3)
     errors = []
     for idx, host, _ in _busy_reads(100.02, 60.0, seed, lost_at_s=25.0, lost=40):
         clock.stamp(idx, host)
         errors.append(clock.rate_hz / 100.02 - 1.0)
-    assert np.max(np.abs(errors)) < 4e-3, (min(errors), max(errors))
+    assert np.max(np.abs(errors)) < 1.5e-3, (min(errors), max(errors))
+
+
+def test_a_quiet_hosts_wheel_node_rate_is_learnt() -> None:
+    """The same node 5e-4 off its nominal, on a quiet host: the rate is learnt within 5e-5 by
+    30 s (the nominal kept would be 10 times worse)."""
+    rng = np.random.default_rng(4)
+    clock = CounterClock(100.0, learn_rate=True, rate_tolerance=1e-3)
+    for i in range(3000):
+        clock.stamp([i], 100.0 + i / 100.05 + 0.001 + rng.exponential(0.001))
+    assert abs(clock.rate_hz / 100.05 - 1.0) < 5e-5, clock.rate_hz
+
+
+def test_a_queue_late_by_a_wrap_costs_only_its_own_stretch() -> None:
+    """Nothing lost, but every frame 165 ms late for 1 s (a queue that stays behind): the
+    clock takes it for a wrap lost (160 ms) and stamps those frames late; within half a second
+    of the queue draining, the stamps are the device's again."""
+    rng = np.random.default_rng(11)
+    clock = CounterClock(100.0, learn_rate=True, rate_tolerance=1e-3, wrap=16)
+    errors = []
+    for i in range(4000):
+        t = i / 100.0
+        lag = 0.165 if 30.0 <= t < 31.0 else 0.0
+        got = clock.stamp([i], 100.0 + t + 0.001 + rng.exponential(0.001) + lag)[0]
+        if t > 25.0 and not 30.0 <= t < 31.5:
+            errors.append(got - 100.0 - t)
+    spread = np.array(errors) - np.median(errors)
+    assert np.max(np.abs(spread)) < 5e-3, (spread.min(), spread.max())
+
+
+def test_a_counter_too_fast_to_tell_from_jitter_is_refused() -> None:
+    with pytest.raises(ValueError, match="cannot be told from receipt jitter"):
+        CounterClock(1000.0, wrap=4)
 
 
 def test_a_rescaled_clock_keeps_every_setting() -> None:
-    """The bench's time scale makes a new clock per reader: all it was built with, kept (the
-    wheel node's wrap and tolerance: a copy that named each setting lost those it did not)."""
-    clock = CounterClock(100.0, window_s=1.5, latency_s=2e-4, learn_rate=True,
-                         rate_window_s=12.0, refit_s=0.5, max_drift=2e-3, wrap=16,
-                         wrap_hold_s=0.3, rate_tolerance=1e-3)
+    """The bench's time scale makes a new clock per reader: every setting the constructor
+    takes is kept (a copy that named each setting lost those added after it)."""
+    params = [p for p in inspect.signature(CounterClock).parameters.values()
+              if p.kind is inspect.Parameter.KEYWORD_ONLY]
+    # a value unlike the default for each (a multiple of 16 for the wrap)
+    kwargs = {p.name: (not p.default) if isinstance(p.default, bool) else p.default * 2 + 16
+              for p in params}
+    clock = CounterClock(10.0, **kwargs)
     clock.stamp([1, 2], 10.0)
     scaled = clock.rescaled(3.0)
-    assert scaled.nominal_rate_hz == scaled.rate_hz == 300.0
-    fresh = CounterClock(300.0, window_s=1.5, latency_s=2e-4, learn_rate=True,
-                         rate_window_s=12.0, refit_s=0.5, max_drift=2e-3, wrap=16,
-                         wrap_hold_s=0.3, rate_tolerance=1e-3)
-    assert repr(vars(scaled)) == repr(vars(fresh))
+    assert scaled.nominal_rate_hz == scaled.rate_hz == 30.0
+    assert repr(vars(scaled)) == repr(vars(CounterClock(30.0, **kwargs)))

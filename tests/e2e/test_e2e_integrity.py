@@ -1,10 +1,10 @@
 """Three faults on the bench, from outside the daemon's code path: the IMU fake is killed for
 3 s while the truck drives; the wheel adapter's port overruns (a pty of this test's between the
-fake and the daemon holds 40 frames and loses 311 after them, whole wraps of the node's 4-bit
-counter, before the truck brakes); one KVH line is damaged on its way to the daemon (another
-such pty changes one character: a reading 50 °/s off that keeps the documented line shape, so
-the codec passes it and the pipeline must catch it). The loop must still end within 2 m of the
-truth, with the error inside the published 3 sigma."""
+fake and the daemon holds 40 frames and loses 311 after them, 19 whole wraps of the node's
+4-bit counter and 7, as the seed-2 truck is about to brake); one KVH line is damaged on its way
+to the daemon (another such pty changes one character: a reading 50 °/s off that keeps the
+documented line shape, so the codec passes it and the pipeline must catch it). The loop must
+still end within 2 m of the truth, with the error inside the published 3 sigma."""
 
 from __future__ import annotations
 
@@ -137,7 +137,7 @@ class FrameDropper(PtyProxy):
         return out
 
 
-def test_imu_killed_for_3_s_and_one_damaged_kvh_line(tmp_path: Path) -> None:
+def test_imu_killed_wheel_frames_lost_and_one_kvh_line_damaged(tmp_path: Path) -> None:
     bench = Bench(BenchOptions(scenario="ntu-loop", seed=2, speed=SPEED, mcra=True,
                                workdir=tmp_path / "bench"))
     proxy_link = str(bench.dir / "kvh-daemon")
