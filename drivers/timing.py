@@ -17,13 +17,13 @@ while samples that were lost (a counter-less device's line count falls short) st
 A small rolling counter (a wheel node's 4 bits) hides a loss of whole wraps: 320 frames lost in
 a stall look like none, the index falls 320 short, and the prompt frames after it come late by
 exactly 3.2 s, which the cap takes for a late burst. Batches that keep coming late by about a
-whole number ``m`` of wraps (``wrap`` samples, at least 0.1 s) for ``wrap_hold_s`` of both
-clocks are prompt frames after such a loss, not a burst (which drains back to the cap): the
-index moves on by ``m * wrap`` there and then. A shift made wrongly — a queue that stays that
-late for that long with nothing lost — stamps its samples that much late until it drains; then
-the offset falls back (a fall is always taken) and the stamps stay put (they never go back)
-until the device's time catches up. The check needs a wrap of 20 ms or more (a tolerance
-above receipt jitter) and a rate that is off by little over the window.
+whole number ``m`` of wraps (of ``wrap`` samples each), and by 0.1 s or more, for
+``wrap_hold_s`` of both clocks are prompt frames after such a loss, not a burst (which drains
+back to the cap): the index moves on by ``m * wrap`` there and then. A shift made wrongly — a
+queue that stays that late for that long with nothing lost — stamps its samples that much late
+until it drains; then the offset falls back (a fall is always taken) and the stamps stay put
+(they never go back) until the device's time catches up. The check needs a wrap of 20 ms or
+more (a tolerance above receipt jitter) and a rate that is off by little over the window.
 
 When the device rate is only nominal (KVH ±3 %, wheel node crystal), ``learn_rate`` fits it
 over a long window, as the slope of the lower envelope too: through the least-delayed sample of
