@@ -254,10 +254,7 @@ class CounterClock:
         self._pin = (last, offset + last / rate)
         floor = self._last_t
         # never earlier than what was already published: time stamps are monotonic per device
-        if shift:
-            t = [max(offset + (i + shift) / rate - latency, floor) for i in index]
-        else:
-            t = [max(offset + i / rate - latency, floor) for i in index]
+        t = [max(offset + (i + shift) / rate - latency, floor) for i in index]
         self._last_t = t[-1]
         return t
 

@@ -287,6 +287,7 @@ def test_a_queue_late_by_a_wrap_costs_only_its_own_stretch() -> None:
         got = clock.stamp([i], 100.0 + t + 0.001 + rng.exponential(0.001) + lag)[0]
         if t > 25.0 and not 30.0 <= t < 31.5:
             errors.append(got - 100.0 - t)
+    assert clock._shift == 16  # the wrong shift this test is about was made
     spread = np.array(errors) - np.median(errors)
     assert np.max(np.abs(spread)) < 5e-3, (spread.min(), spread.max())
 

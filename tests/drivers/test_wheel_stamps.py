@@ -49,6 +49,16 @@ def _drive(reader: WheelReader, stall: tuple[float, float], buffered: int, secon
     return np.array(true_t), np.array(stamps), np.array(rates)
 
 
+def _settled_errors(true_t: np.ndarray, stamps: np.ndarray, stall: tuple[float, float]
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Stamp errors less their constant part before the stall (the least delay), and which
+    samples count: from 25 s on, except the stall and the half second after it."""
+    err = stamps - true_t
+    err -= np.median(err[true_t < stall[0]])
+    settled = (true_t > 25.0) & ~((true_t >= stall[0]) & (true_t < sum(stall) + 0.5))
+    return err, settled
+
+
 def test_a_stall_that_loses_whole_counter_wraps_keeps_the_wheels_on_time() -> None:
     """3.5 s of host stall: 40 frames wait in the port, 311 are lost. 311 = 19 wraps of 16 and 7,
     so the counter steps by 8 and the reader counts 7 lost: its index falls 304 short. Half a
@@ -61,9 +71,7 @@ def test_a_stall_that_loses_whole_counter_wraps_keeps_the_wheels_on_time() -> No
     true_t, stamps, rates = _drive(reader, stall, buffered=40, seconds=45.0, seed=3)
     lost = int(45.0 * RATE_HZ) - len(true_t)
     assert lost == 311 and len(stamps) == len(true_t)  # every frame read is a sample
-    err = stamps - true_t
-    err -= np.median(err[true_t < stall[0]])  # the constant part (least delay) stays
-    settled = (true_t > 25.0) & ~((true_t >= stall[0]) & (true_t < sum(stall) + 0.5))
+    err, settled = _settled_errors(true_t, stamps, stall)
     assert np.max(np.abs(err[settled])) < 5e-3, np.max(np.abs(err[settled]))
     omega = SPEED_MPS / RADIUS_M
     ok = settled & np.isfinite(rates)
@@ -82,7 +90,5 @@ def test_after_any_stall_the_wheels_are_back_on_time_within_half_a_second(
                          ticks_per_rev=TICKS_PER_REV)
     stall = (30.0, length_s)
     true_t, stamps, _ = _drive(reader, stall, buffered=buffered, seconds=40.0, seed=seed)
-    err = stamps - true_t
-    err -= np.median(err[true_t < stall[0]])
-    settled = (true_t > 25.0) & ~((true_t >= stall[0]) & (true_t < sum(stall) + 0.5))
+    err, settled = _settled_errors(true_t, stamps, stall)
     assert np.max(np.abs(err[settled])) < 5e-3, np.max(np.abs(err[settled]))

@@ -72,7 +72,7 @@ class PtyProxy:
     def _write_all(self, data: bytes) -> None:
         # The master is non-blocking (for the reads above): when the daemon stalls (a loaded
         # host) the pty's buffer fills and a write takes part of the bytes or none. Wait for
-        # room, so every line this proxy passes on (the damaged one above all) reaches the
+        # room, so every line this proxy passes on (a damaged one above all) reaches the
         # daemon whole; meanwhile the fake's own link fills and drops, as a real line would.
         while data and not self.stop.is_set():
             try:
