@@ -1,5 +1,8 @@
 """Every form of one published pose, made once: the JSON for zenoh, the ROS 2 CDR for
-zenoh-bridge-ros2dds, and the Foxglove messages for the recording and the live view.
+zenoh-bridge-ros2dds, and the Foxglove messages for the recording and the live view. What
+only a recording wants is encoded in the recorder's thread (:meth:`PoseOutputs.recorded`),
+from the :class:`PoseViews` the fusion thread fixed: its pose goes out sooner, and the
+recorder encodes its batch in one go.
 
 The frames (``map`` -> ``odom`` -> ``base_link`` -> ``imu_link``) come from
 :class:`daemon.ros_frames.FrameKeeper`, fed with the announced-correction count, so ``odom``
@@ -16,7 +19,7 @@ from dataclasses import dataclass, field
 from types import ModuleType
 from typing import TYPE_CHECKING
 
-from daemon.channels import FRAMES, LOCATION, POSE_IN_FRAME
+from daemon.channels import FRAMES, LOCATION, ODOMETRY, POSE_IN_FRAME
 from daemon.pose_json import PoseFrame, encode_pose
 from daemon.ros2_cdr import odometry_cdr, tf_message_cdr
 from daemon.ros_frames import FrameKeeper, FrameNames, Transform, imu_mounting, map_from_base
@@ -36,13 +39,27 @@ def foxglove_messages() -> ModuleType:
     return foxglove.messages
 
 
+@dataclass(frozen=True, slots=True)
+class PoseViews:
+    """What the ROS 2 and Foxglove forms of one pose are made of, fixed in the fusion thread
+    (the frames keeper and the mounting's period are its state), so that the forms a recording
+    alone wants can be encoded later, in the recorder's thread."""
+
+    est: Estimate
+    stamp_s: float  # UTC s of the pose
+    stamp_ns: int
+    pose: Transform  # map <- base_link
+    odom_from_base: Transform
+    map_from_odom: Transform
+    mounting: bool  # the static imu_link transform goes with this pose
+
+
 @dataclass(slots=True)
 class PoseForms:
     json: bytes  # <prefix>/pose
-    odometry: bytes  # nav_msgs/msg/Odometry, CDR
-    tf: bytes  # tf2_msgs/msg/TFMessage, CDR: map -> odom, odom -> base_link
-    stamp_ns: int  # UTC ns of the pose
-    foxglove: list[tuple[str, bytes]] = field(default_factory=list)  # (topic, protobuf)
+    views: PoseViews
+    odometry: bytes = b""  # nav_msgs/msg/Odometry, CDR (made when asked for: ``ros``)
+    tf: bytes = b""  # tf2_msgs/msg/TFMessage, CDR: map -> odom, odom -> base_link
 
 
 @dataclass(slots=True)
@@ -62,32 +79,42 @@ class PoseOutputs:
                    imu_mounting(*cfg.devices.imu.mounting_rpy_deg))
 
     def make(self, est: Estimate, seq: int, utc_offset_s: float, corrections: int,
-             foxglove: bool = True, ros: bool = True, start: str = "") -> PoseForms:
-        """The forms of one pose; ``ros`` and ``foxglove`` False leave those out (about 0.1 ms
-        of the fusion thread per pose that nobody would read). The frames are kept either
-        way, so they are right when asked for."""
+             ros: bool = True, start: str = "") -> PoseForms:
+        """The JSON of one pose and, with ``ros``, its ROS 2 CDR; the rest from
+        :meth:`foxglove` and :meth:`recorded`. Call once per pose, in order: the frames are
+        kept here either way, so they are right when asked for."""
         stamp_s = est.t + utc_offset_s
         pose = map_from_base(est)  # map <- base_link, made once for every form
         odom_from_base = self.keeper.update(est, corrections, pose)
-        map_from_odom = self.keeper.map_from_odom
-        n = self.names
-        forms = PoseForms(json=encode_pose(est, seq, utc_offset_s, self.frame, start), odometry=b"",
-                          tf=b"", stamp_ns=round(stamp_s * 1e9))
+        mounting = est.t >= self._next_mounting_t
+        if mounting:
+            self._next_mounting_t = est.t + self.mounting_period_s
+        views = PoseViews(est, stamp_s, round(stamp_s * 1e9), pose, odom_from_base,
+                          self.keeper.map_from_odom, mounting)
+        forms = PoseForms(encode_pose(est, seq, utc_offset_s, self.frame, start), views)
         if ros:
-            forms.odometry = odometry_cdr(est, stamp_s, odom_from_base, map_from_odom, n, pose)
-            forms.tf = tf_message_cdr(stamp_s, [(n.map, n.odom, map_from_odom),
+            forms.odometry = self.odometry(views)
+            n = self.names
+            forms.tf = tf_message_cdr(stamp_s, [(n.map, n.odom, views.map_from_odom),
                                                 (n.odom, n.base, odom_from_base)])
-        if foxglove:
-            forms.foxglove = self._foxglove(est, forms.stamp_ns, pose, odom_from_base,
-                                            map_from_odom)
         return forms
 
-    def _foxglove(self, est: Estimate, stamp_ns: int, pose: Transform,
-                  odom_from_base: Transform, map_from_odom: Transform) -> list[tuple[str, bytes]]:
+    def odometry(self, v: PoseViews) -> bytes:
+        return odometry_cdr(v.est, v.stamp_s, v.odom_from_base, v.map_from_odom, self.names,
+                            v.pose)
+
+    def recorded(self, forms: PoseForms) -> list[tuple[str, bytes]]:
+        """The channels a recording has of a pose beside its JSON: the ROS 2 Odometry, then the
+        Foxglove messages. Thread-safe: it reads only ``forms`` and this object's constants."""
+        odometry = forms.odometry or self.odometry(forms.views)
+        return [(ODOMETRY, odometry), *self.foxglove(forms.views)]
+
+    def foxglove(self, v: PoseViews) -> list[tuple[str, bytes]]:
+        """(topic, protobuf) of the pose, its frames and, when due, the IMU's mounting."""
         fm = foxglove_messages()
         FrameTransform, Quaternion, Vector3 = fm.FrameTransform, fm.Quaternion, fm.Vector3
-        ts = fm.Timestamp(stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000)
-        n = self.names
+        ts = fm.Timestamp(v.stamp_ns // 1_000_000_000, v.stamp_ns % 1_000_000_000)
+        n, est, pose = self.names, v.est, v.pose
 
         def transform(parent: str, child: str, t: Transform) -> bytes:
             return FrameTransform(
@@ -111,10 +138,9 @@ class PoseOutputs:
                 position_covariance_type=fm.LocationFixPositionCovarianceType.DiagonalKnown,
                 heading=est.yaw_rad % (2.0 * math.pi),
                 velocity=Vector3(x=est.ve, y=est.vn, z=-est.vd)).encode()),
-            (FRAMES, transform(n.map, n.odom, map_from_odom)),
-            (FRAMES, transform(n.odom, n.base, odom_from_base)),
+            (FRAMES, transform(n.map, n.odom, v.map_from_odom)),
+            (FRAMES, transform(n.odom, n.base, v.odom_from_base)),
         ]
-        if est.t >= self._next_mounting_t:
-            self._next_mounting_t = est.t + self.mounting_period_s
+        if v.mounting:
             out.append((FRAMES, transform(n.base, n.imu, self.imu)))
         return out

@@ -3,8 +3,11 @@
 One writer thread owns the file; the other threads only append records to a bounded queue, so
 a slow card or a full disk never holds up navigation. The writer wakes every ``write_period_s``
 (0.1 s) and writes what has queued: one wake-up per period instead of one per record (hundreds
-a second, each costing more CPU than the record). Files go to the configured directory as
-``aided-ins-<UTC start>-<n>.mcap`` and are rotated at the configured size. The writer flushes
+a second, each costing more CPU than the record). What only the recording wants is encoded
+there too, in the batch: the samples' JSON, and the ROS 2 and Foxglove forms of the poses
+(:meth:`Recorder.later`), so the fusion thread publishes sooner and spends less. Files go to
+the configured directory as ``aided-ins-<UTC start>-<n>.mcap`` and are rotated at the
+configured size. The writer flushes
 (completes the current chunk and writes it) at least every ``flush_interval_s``, so a crash
 loses at most that much. Any OSError (ENOSPC above all) stops recording, says why in
 :attr:`Recorder.error`, and drops further records; navigation carries on.
@@ -39,7 +42,7 @@ from typing import BinaryIO
 from mcap.writer import CompressionType, Writer
 
 from daemon.channels import spec_for
-from daemon.sample_codec import Sample, sample_json
+from daemon.sample_codec import SAMPLE_TOPICS, Sample, sample_json
 from daemon.thread_names import name_this_thread
 
 log = logging.getLogger(__name__)
@@ -51,6 +54,11 @@ _RAW_FORMAT = {
     "aided-ins.can": "<I arbitration id, <B flags (1 extended, 2 remote, 4 error), <B length, "
                      "the data; publish_time: host monotonic ns at receipt",
 }
+
+# A queued record: its bytes; a sample the writer encodes; or a callable giving the (topic,
+# bytes) of messages the writer encodes (:meth:`Recorder.later`).
+Payload = bytes | Sample | Callable[[], list[tuple[str, bytes]]]
+
 
 def can_record(arbitration_id: int, data: bytes, is_extended: bool = False,
                is_remote: bool = False, is_error: bool = False) -> bytes:
@@ -91,7 +99,7 @@ class Recorder:
         self._opener = opener or (lambda p: p.open("wb"))
         self.write_period_s = min(write_period_s, flush_interval_s)
         # deque append/popleft are atomic: producers never wait for the writer.
-        self._queue: deque[tuple[str, int, int, bytes]] = deque()
+        self._queue: deque[tuple[str, int, int, Payload]] = deque()
         self._queue_size = queue_size
         self._closing = threading.Event()
         # One offset per recording: log_time stays monotonic, and readable as UTC; host times
@@ -105,7 +113,7 @@ class Recorder:
         self._thread.start()
 
     # ---- producers (any thread) ------------------------------------------------------------
-    def _put(self, topic: str, t_ns: int, data: bytes, log_ns: int | None = None) -> None:
+    def _put(self, topic: str, t_ns: int, data: Payload, log_ns: int | None = None) -> None:
         """``t_ns``: host monotonic ns (publish_time); ``log_ns``: UTC ns on the device clock,
         default ``t_ns`` mapped onto it."""
         if self.error is not None:
@@ -132,10 +140,21 @@ class Recorder:
         self._put("/raw/can", t_ns, can_record(arbitration_id, data, is_extended))
 
     def sample(self, t_ns: int, s: Sample, encoded: tuple[str, bytes] | None = None) -> None:
-        """One fusion input, logged at its own measurement time; ``encoded``: its
-        :func:`daemon.sample_codec.sample_json`, when the caller has it already."""
-        topic, data = encoded if encoded is not None else sample_json(s)
-        self._put(topic, t_ns, data, self.device_log_time_ns(s.t))
+        """One fusion input, logged at its own measurement time: encoded by the writer
+        thread, or ``encoded`` (its :func:`daemon.sample_codec.sample_json`), when the caller
+        has it already. Samples are frozen, so the writer sees the one given."""
+        log_ns = self.device_log_time_ns(s.t)
+        if encoded is None:
+            self._put(SAMPLE_TOPICS[type(s)], t_ns, s, log_ns)
+        else:
+            self._put(encoded[0], t_ns, encoded[1], log_ns)
+
+    def later(self, t_ns: int, log_ns: int, encode: Callable[[], list[tuple[str, bytes]]]
+              ) -> None:
+        """Messages the writer thread encodes when it writes them: ``encode()`` gives their
+        (topic, bytes), each logged at ``t_ns`` / ``log_ns``. It must read only what no other
+        thread changes; an exception from it stops recording, as a write failure does."""
+        self._put("", t_ns, encode, log_ns)
 
     def event(self, name: str, t_ns: int, payload: bytes) -> None:
         self._put(f"/{name}", t_ns, payload)
@@ -176,8 +195,16 @@ class Recorder:
                     topic, t_ns, log_ns, data = items.popleft()
                     if writer is None:
                         writer = self._open(len(self.paths))
-                    writer.add(topic, t_ns, log_ns, data)
-                    self.stats.messages += 1
+                    if isinstance(data, bytes):
+                        writer.add(topic, t_ns, log_ns, data)
+                        self.stats.messages += 1
+                    elif callable(data):
+                        for later_topic, later_data in data():
+                            writer.add(later_topic, t_ns, log_ns, later_data)
+                            self.stats.messages += 1
+                    else:
+                        writer.add(topic, t_ns, log_ns, sample_json(data)[1])
+                        self.stats.messages += 1
                     if writer.size() >= self.max_file_bytes:
                         self.stats.bytes_written += writer.finish()
                         writer = None

@@ -25,6 +25,7 @@ the bench's speed factor; 1 on a truck).
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import math
@@ -491,12 +492,12 @@ class Service:
             samples = self._to_device_time(name, samples)
         live = self.foxglove
         for s in samples:
-            if rec is not None or live is not None:
+            encoded = None
+            if live is not None:
                 encoded = sample_json(s)
-                if rec is not None:
-                    rec.sample(t_ns, s, encoded)
-                if live is not None:
-                    live.log(encoded[0], round((s.t + self._utc_offset) * 1e9), encoded[1])
+                live.log(encoded[0], round((s.t + self._utc_offset) * 1e9), encoded[1])
+            if rec is not None:  # encoded in the recorder's thread unless done here already
+                rec.sample(t_ns, s, encoded)
             for est in self.core.push(s):
                 self._publish(est)
 
@@ -516,26 +517,25 @@ class Service:
 
     def _publish(self, est: Estimate) -> None:
         rec, live = self.recorder, self.foxglove
-        observed = rec is not None or live is not None
-        forms = self.outputs.make(est, self._seq, self._utc_offset, self.core.corrections,
-                                  foxglove=observed,
-                                  ros=observed or self.cfg.zenoh.ros2.enabled,
-                                  start=self.core.start_words)
+        outputs = self.outputs
+        forms = outputs.make(est, self._seq, self._utc_offset, self.core.corrections,
+                             ros=self.cfg.zenoh.ros2.enabled, start=self.core.start_words)
         self._seq += 1
         self.zenoh.publish_pose(forms.json)
-        self.zenoh.publish_ros2(forms.odometry, forms.tf)
+        self.zenoh.publish_ros2(forms.odometry, forms.tf)  # nothing when ROS 2 is off
         if rec is None and live is None:
             return
-        from daemon.channels import ODOMETRY
-
-        t_ns, log_ns = time.monotonic_ns(), forms.stamp_ns
-        messages = [(f"{self.cfg.zenoh.prefix.rstrip('/')}/pose", forms.json),
-                    (ODOMETRY, forms.odometry), *forms.foxglove]
-        for topic, data in messages:
-            if rec is not None:
-                rec.message(topic, t_ns, data, log_ns)
-            if live is not None:
+        t_ns, log_ns = time.monotonic_ns(), forms.views.stamp_ns
+        pose_topic = f"{self.cfg.zenoh.prefix.rstrip('/')}/pose"
+        if live is not None:
+            for topic, data in [(pose_topic, forms.json), *outputs.recorded(forms)]:
                 live.log(topic, log_ns, data)
+                if rec is not None:
+                    rec.message(topic, t_ns, data, log_ns)
+        elif rec is not None:
+            # The recording's other forms are made in its writer thread, off this one.
+            rec.message(pose_topic, t_ns, forms.json, log_ns)
+            rec.later(t_ns, log_ns, functools.partial(outputs.recorded, forms))
 
     def _judge(self, now: float) -> None:
         """State, READY=1 and the watchdog, from the fusion thread only."""

@@ -1,10 +1,13 @@
-"""Per-pose and per-sample cost of what the fusion thread encodes for publishing and recording.
+"""Per-pose and per-sample cost of what the daemon encodes for publishing and recording.
 
 Prints µs per call, the median of several runs, for:
-- ``PoseOutputs.make`` with every form (JSON, ROS 2 CDR, Foxglove: a recording daemon), with
-  the ROS forms only (``[zenoh.ros2]`` on), and with the JSON alone (neither);
+- ``PoseOutputs.make`` (the fusion thread) with the ROS 2 CDR (``[zenoh.ros2]`` on) and with
+  the JSON alone (off);
+- ``PoseOutputs.recorded``: the Odometry CDR and the Foxglove messages a recording wants (the
+  recorder's thread makes them, or the fusion thread when the live Foxglove view is on);
 - ``encode_pose`` alone;
-- ``sample_json`` per sample kind (each sample goes to the recording as JSON).
+- ``sample_json`` per sample kind (each sample goes to the recording as JSON, encoded in the
+  recorder's thread).
 
 At 50 poses and about 400 samples a second, 20 µs per pose or 2.5 µs per sample is 0.1 % of
 a core.
@@ -66,12 +69,12 @@ def main() -> int:
     ests = _estimates(args.calls)
     outputs = PoseOutputs.from_config(config_from_dict({"version": 1}))
     frame = outputs.frame
+    forms = [outputs.make(e, i, 1.7e9, 0, ros=False) for i, e in enumerate(ests)]
     rows: list[tuple[str, Callable[[int], object]]] = [
-        ("PoseOutputs.make, every form", lambda i: outputs.make(ests[i], i, 1.7e9, 0)),
-        ("PoseOutputs.make, JSON + ROS 2", lambda i: outputs.make(ests[i], i, 1.7e9, 0,
-                                                                  foxglove=False)),
+        ("PoseOutputs.make, JSON + ROS 2", lambda i: outputs.make(ests[i], i, 1.7e9, 0)),
         ("PoseOutputs.make, JSON only", lambda i: outputs.make(ests[i], i, 1.7e9, 0,
-                                                               foxglove=False, ros=False)),
+                                                               ros=False)),
+        ("PoseOutputs.recorded", lambda i: outputs.recorded(forms[i])),
         ("encode_pose", lambda i: encode_pose(ests[i], i, 1.7e9, frame, "stationary")),
     ]
     samples = {

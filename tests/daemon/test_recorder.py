@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import threading
 import time
 from pathlib import Path
 from typing import BinaryIO
@@ -51,6 +52,43 @@ def test_records_read_back_in_order_with_times(tmp_path: Path) -> None:
         topics = {c.topic: c.message_encoding for c in summary.channels.values()}
         assert topics["truck/nav/pose"] == "json"
         assert sum(1 for _ in reader.iter_messages()) == 5
+
+
+def test_later_messages_are_encoded_by_the_writer_in_their_place(tmp_path: Path) -> None:
+    rec = Recorder(tmp_path, 50_000_000, 0.2)
+    encoded_in: list[str] = []
+
+    def encode() -> list[tuple[str, bytes]]:
+        encoded_in.append(threading.current_thread().name)
+        return [("/odom", b"cdr"), ("/tf", b"tf1"), ("/tf", b"tf2")]
+
+    rec.pose(1_000, b'{"seq":0}', log_ns=7_000)
+    rec.later(1_000, 7_000, encode)
+    rec.status(2_000, b"{}")
+    rec.close()
+    assert encoded_in == ["recorder"]
+    back = read_recording(rec.paths[0])
+    assert [(m.topic, m.data) for m in back.messages] == [
+        ("truck/nav/pose", b'{"seq":0}'), ("/odom", b"cdr"), ("/tf", b"tf1"), ("/tf", b"tf2"),
+        ("truck/nav/status", b"{}")]
+    assert [m.t_utc_ns for m in back.messages[:4]] == [7_000] * 4
+    assert rec.stats.messages == 5
+
+
+def test_a_failing_later_encoder_stops_recording_not_its_caller(tmp_path: Path) -> None:
+    rec = Recorder(tmp_path, 50_000_000, 0.2)
+
+    def encode() -> list[tuple[str, bytes]]:
+        raise ValueError("no such frame")
+
+    rec.raw("kvh", 1_000, b"x")
+    rec.later(2_000, 2_000, encode)  # returns at once: the writer calls it
+    deadline = time.monotonic() + 5.0
+    while rec.error is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert rec.error == "recording stopped: ValueError: no such frame"
+    rec.raw("kvh", 3_000, b"y")  # dropped, not raised
+    rec.close()
 
 
 def test_flushes_within_the_interval_while_open(tmp_path: Path) -> None:

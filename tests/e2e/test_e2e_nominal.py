@@ -76,6 +76,13 @@ def test_nominal_run_rate_truth_recording_replay(make_bench: Callable[..., Bench
     recorded_poses = [m.data for m in rec.messages if m.topic == "truck/nav/pose"]
     received = {r.payload for r in bench.poses}
     assert received <= set(recorded_poses)  # everything subscribers got is on disk
+    # The forms only the recording wants, made in its writer thread (no live view here): an
+    # Odometry, a PoseInFrame and a LocationFix per pose at the pose's log time, and its frames.
+    log_ns: dict[str, list[int]] = {}
+    for m in rec.messages:
+        log_ns.setdefault(m.topic, []).append(m.t_utc_ns)
+    assert log_ns["/odom"] == log_ns["/pose"] == log_ns["/location"] == log_ns["truck/nav/pose"]
+    assert len(log_ns["/tf"]) >= 2 * len(recorded_poses)
 
     # Replay reproduces the published poses byte for byte.
     result = replay_recording(files)
