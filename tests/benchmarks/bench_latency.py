@@ -6,7 +6,14 @@ over runs: latency p50 / p99 / max (ms) from the due time of the IMU sample a po
 until the pose arrives; the daemon's CPU share of one core (user+system over the run); its
 resident memory at the start, the end and the peak (sampled every 5 s).
 
-    .venv/bin/python tests/benchmarks/bench_latency.py [--minutes 10] [--runs 1]
+    .venv/bin/python tests/benchmarks/bench_latency.py [--minutes 10] [--runs 1] [--baseline DIR]
+
+``--baseline DIR`` runs another checkout's bench (``DIR/tests/benchmarks/bench_latency.py`` with
+``DIR/.venv``, e.g. a ``git worktree`` of an older commit) at the same time as each run here, on
+its own ptys, ports and zenoh endpoints, and prints the ratio of the two daemons' CPU. Run one
+after the other, the same build's CPU share moved by ±2 points (of about 14) on this 2-core
+machine as its load came and went; run side by side, both daemons see the same load, so the
+ratio is the figure to compare builds by.
 
 The fake writes a frame when a real DMARS-I's would be complete on its 115200 baud line, its
 due time plus 1.65 ms (``drivers.fake_base``): latency counts from then, so the fake's own
@@ -18,7 +25,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -104,6 +113,32 @@ def one_run(minutes: float, pose_rate_hz: float, mcra: bool, record: bool,
             "rss_max_mb": max(rss)}
 
 
+def _start_baseline(root: Path, args: argparse.Namespace) -> subprocess.Popen[str]:
+    """The other checkout's bench, one run with the same options, started now."""
+    cmd = [str(root / ".venv/bin/python"), str(root / "tests/benchmarks/bench_latency.py"),
+           "--minutes", repr(args.minutes), "--pose-rate", repr(args.pose_rate)]
+    cmd += ["--no-mcra"] * args.no_mcra + ["--no-record"] * args.no_record
+    if args.switch_interval:
+        cmd += ["--switch-interval", repr(args.switch_interval)]
+    return subprocess.Popen(cmd, cwd=root, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                            text=True)
+
+
+def _baseline_cpu_percent(proc: subprocess.Popen[str]) -> float:
+    """The other bench's daemon CPU (its median block's line); its per-thread line is printed."""
+    out, _ = proc.communicate()
+    if proc.returncode != 0:
+        raise RuntimeError(f"the other checkout's bench exited {proc.returncode}:\n{out}")
+    lines = [line.strip() for line in out.splitlines()]
+    medians = [line.split() for line in lines if line.startswith("cpu_percent")]
+    if not medians:
+        raise RuntimeError(f"the other checkout's bench printed no cpu_percent:\n{out}")
+    for line in lines:
+        if line.startswith("CPU % of a core by thread"):
+            print("  baseline's " + line)
+    return float(medians[-1][-1])
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--minutes", type=float, default=10.0,
@@ -114,20 +149,39 @@ def main() -> int:
     ap.add_argument("--no-record", action="store_true", help="daemon recording off")
     ap.add_argument("--switch-interval", type=float, default=None,
                     help="the daemon's sys.setswitchinterval (s); default the daemon's 0.001")
+    ap.add_argument("--baseline", type=Path, default=None, metavar="DIR",
+                    help="another checkout (with its own .venv) whose bench runs beside each "
+                         "run here; prints the CPU ratio, this one's over the other's")
     args = ap.parse_args()
+    if args.baseline is not None and not (args.baseline / ".venv/bin/python").exists():
+        ap.error(f"--baseline {args.baseline}: no .venv/bin/python there (make one with "
+                 "'python3 -m venv .venv && .venv/bin/pip install -e .[test]' in it)")
     extra = ["--switch-interval-s", repr(args.switch_interval)] if args.switch_interval else []
     results = []
     for k in range(args.runs):
         print(f"run {k + 1}/{args.runs}: {args.minutes:g} min at real time", file=sys.stderr)
-        r = one_run(args.minutes, args.pose_rate, not args.no_mcra, not args.no_record, extra)
+        other = None if args.baseline is None else _start_baseline(args.baseline, args)
+        try:
+            r = one_run(args.minutes, args.pose_rate, not args.no_mcra, not args.no_record,
+                        extra)
+        except BaseException:
+            if other is not None:  # SIGINT: its ``finally`` stops its daemon and fakes
+                other.send_signal(signal.SIGINT)
+                other.wait()
+            raise
+        if other is not None:
+            r["baseline_cpu_percent"] = _baseline_cpu_percent(other)
+            r["cpu_ratio"] = r["cpu_percent"] / r["baseline_cpu_percent"]
         results.append(r)
-        print("  " + "  ".join(f"{key} {v:.2f}" for key, v in r.items()))
+        print("  " + "  ".join(f"{key} {v:.3f}" if key == "cpu_ratio" else f"{key} {v:.2f}"
+                               for key, v in r.items()))
     print(f"median of {len(results)} run(s), {args.minutes:g} min each, pose rate "
           f"{args.pose_rate:g} Hz, MCRA {'off' if args.no_mcra else 'on'}, recording "
           f"{'off' if args.no_record else 'on'}, switch interval "
           f"{args.switch_interval or 0.001:g} s:")
     for key in results[0]:
-        print(f"  {key:<13} {statistics.median(r[key] for r in results):10.2f}")
+        digits = 3 if key == "cpu_ratio" else 2
+        print(f"  {key:<20} {statistics.median(r[key] for r in results):10.{digits}f}")
     return 0
 
 
