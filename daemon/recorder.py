@@ -44,6 +44,7 @@ from mcap.writer import CompressionType, Writer
 from daemon.channels import spec_for
 from daemon.sample_codec import SAMPLE_TOPICS, Sample, sample_json
 from daemon.thread_names import name_this_thread
+from fusion.measurements import ImuSample, WheelSample, YawGyroSample
 
 log = logging.getLogger(__name__)
 
@@ -74,8 +75,10 @@ def parse_can_record(data: bytes) -> tuple[int, bytes, bool]:
 @dataclass(slots=True)
 class RecorderStats:
     files: int = 0
-    messages: int = 0
+    messages: int = 0  # written
     bytes_written: int = 0
+    # Records not written: the queue was full, or the writer could not encode one. A pose's
+    # :meth:`Recorder.later` item is one record of several messages.
     dropped: int = 0
 
 
@@ -102,6 +105,8 @@ class Recorder:
         self._queue: deque[tuple[str, int, int, Payload]] = deque()
         self._queue_size = queue_size
         self._closing = threading.Event()
+        self._encode_failures = 0
+        self._next_encode_report = 10
         # One offset per recording: log_time stays monotonic, and readable as UTC; host times
         # are mapped onto the device clock (time_scale: the bench's, 1 on a truck). The service
         # gives its own (UTC minus device ns), so poses and records share one clock.
@@ -153,7 +158,8 @@ class Recorder:
               ) -> None:
         """Messages the writer thread encodes when it writes them: ``encode()`` gives their
         (topic, bytes), each logged at ``t_ns`` / ``log_ns``. It must read only what no other
-        thread changes; an exception from it stops recording, as a write failure does."""
+        thread changes. One that raises loses its messages, counted in ``stats.dropped`` and
+        logged (the first with its traceback); recording goes on."""
         self._put("", t_ns, encode, log_ns)
 
     def event(self, name: str, t_ns: int, payload: bytes) -> None:
@@ -196,14 +202,11 @@ class Recorder:
                     if writer is None:
                         writer = self._open(len(self.paths))
                     if isinstance(data, bytes):
-                        writer.add(topic, t_ns, log_ns, data)
-                        self.stats.messages += 1
-                    elif callable(data):
-                        for later_topic, later_data in data():
-                            writer.add(later_topic, t_ns, log_ns, later_data)
-                            self.stats.messages += 1
+                        messages = [(topic, data)]
                     else:
-                        writer.add(topic, t_ns, log_ns, sample_json(data)[1])
+                        messages = self._encode(topic, data)
+                    for message_topic, message_data in messages:
+                        writer.add(message_topic, t_ns, log_ns, message_data)
                         self.stats.messages += 1
                     if writer.size() >= self.max_file_bytes:
                         self.stats.bytes_written += writer.finish()
@@ -224,6 +227,25 @@ class Recorder:
         except Exception as exc:  # any writer failure must stop recording, not navigation
             self._stopped(f"recording stopped: {type(exc).__name__}: {exc}", writer)
             log.exception("%s", self.error)
+
+    def _encode(self, topic: str, data: Payload) -> list[tuple[str, bytes]]:
+        """The messages of a record the writer encodes; none, counted and logged, when its
+        encoding fails (one pose's forms, not the recording)."""
+        try:
+            if isinstance(data, ImuSample | YawGyroSample | WheelSample):
+                return [(topic, sample_json(data)[1])]
+            if callable(data):
+                return data()
+            raise TypeError(f"{topic!r}: cannot record a {type(data).__name__}")
+        except Exception:
+            self.stats.dropped += 1
+            n = self._encode_failures = self._encode_failures + 1
+            if n == 1:
+                log.exception("recording: a record could not be encoded and is dropped")
+            elif n >= self._next_encode_report:  # 10, 100, 1000...: not 50 lines a second
+                self._next_encode_report *= 10
+                log.warning("recording: %d records could not be encoded and are dropped", n)
+            return []
 
     def _stopped(self, error: str, writer: _File | None) -> None:
         self.error = error  # producers drop their records from now on

@@ -100,9 +100,9 @@ def _bool(x: object) -> str:
 
 def sample_json(s: Sample) -> tuple[str, bytes]:
     """(topic, JSON bytes) of one sample: the bytes ``json.dumps`` writes for the object of
-    the sample's fields (compact separators), written out directly. The recorder encodes
-    every sample in the fusion thread, and the dict and the encoder took as long as fusing
-    (a fifth of the fusion thread's CPU on the bench)."""
+    the sample's fields (compact separators), written out directly: every sample is
+    recorded, and the dict and the encoder took as long as fusing it (when it was encoded in
+    the fusion thread, a fifth of that thread's CPU on the bench)."""
     if isinstance(s, ImuSample):
         text = (f'{{"t":{_num(s.t)},"ax":{_num(s.ax)},"ay":{_num(s.ay)},"az":{_num(s.az)},'
                 f'"gx":{_num(s.gx)},"gy":{_num(s.gy)},"gz":{_num(s.gz)},'

@@ -296,8 +296,8 @@ class Service:
                                      utc_offset_ns=round(self._utc_offset * 1e9))
         if self.recorder is not None or self.foxglove is not None:
             # The Foxglove messages of each pose, imported now rather than by the first pose
-            # in the fusion thread: 6-8 ms here, and that pose was up to 21 ms late on the
-            # bench (the old build's worst was 3 ms).
+            # (in the fusion thread with the live view, else in the recorder's): 6-8 ms here,
+            # and that pose was up to 21 ms late on the bench (the old build's worst was 3 ms).
             foxglove_messages()
         rec = self.recorder
         raw_sink = (lambda name, t, data: rec.raw(name, round(t * 1e9), data)) if rec else None

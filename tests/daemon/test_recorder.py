@@ -75,7 +75,8 @@ def test_later_messages_are_encoded_by_the_writer_in_their_place(tmp_path: Path)
     assert rec.stats.messages == 5
 
 
-def test_a_failing_later_encoder_stops_recording_not_its_caller(tmp_path: Path) -> None:
+def test_a_failing_later_encoder_loses_its_messages_only_and_says_so(
+        tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
     rec = Recorder(tmp_path, 50_000_000, 0.2)
 
     def encode() -> list[tuple[str, bytes]]:
@@ -83,12 +84,14 @@ def test_a_failing_later_encoder_stops_recording_not_its_caller(tmp_path: Path) 
 
     rec.raw("kvh", 1_000, b"x")
     rec.later(2_000, 2_000, encode)  # returns at once: the writer calls it
-    deadline = time.monotonic() + 5.0
-    while rec.error is None and time.monotonic() < deadline:
-        time.sleep(0.02)
-    assert rec.error == "recording stopped: ValueError: no such frame"
-    rec.raw("kvh", 3_000, b"y")  # dropped, not raised
+    rec.raw("kvh", 3_000, b"y")
     rec.close()
+    assert rec.error is None
+    assert rec.stats.dropped == 1 and rec.stats.messages == 2
+    assert [m.data for m in read_recording(rec.paths[0]).messages] == [b"x", b"y"]
+    failures = [r for r in caplog.records if "could not be encoded" in r.getMessage()]
+    assert len(failures) == 1 and failures[0].exc_info is not None
+    assert "no such frame" in str(failures[0].exc_info[1])
 
 
 def test_flushes_within_the_interval_while_open(tmp_path: Path) -> None:
