@@ -114,21 +114,39 @@ def one_run(minutes: float, pose_rate_hz: float, mcra: bool, record: bool,
 
 
 def _start_baseline(root: Path, args: argparse.Namespace) -> subprocess.Popen[str]:
-    """The other checkout's bench, one run with the same options, started now."""
+    """The other checkout's bench, one run with the same options, started now in a session of
+    its own (a Ctrl-C here reaches it once, from :func:`_stop_baseline`); its stderr (a line
+    every 5 s) is kept and shown when it fails."""
     cmd = [str(root / ".venv/bin/python"), str(root / "tests/benchmarks/bench_latency.py"),
            "--minutes", repr(args.minutes), "--pose-rate", repr(args.pose_rate)]
     cmd += ["--no-mcra"] * args.no_mcra + ["--no-record"] * args.no_record
     if args.switch_interval:
         cmd += ["--switch-interval", repr(args.switch_interval)]
-    return subprocess.Popen(cmd, cwd=root, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                            text=True)
+    return subprocess.Popen(cmd, cwd=root, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
 
 
-def _baseline_cpu_percent(proc: subprocess.Popen[str]) -> float:
+def _stop_baseline(proc: subprocess.Popen[str]) -> None:
+    """SIGINT: its ``finally`` stops its daemon and fakes; what is left after 30 s is killed."""
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(30.0)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+
+
+def _baseline_cpu_percent(proc: subprocess.Popen[str], minutes: float) -> float:
     """The other bench's daemon CPU (its median block's line); its per-thread line is printed."""
-    out, _ = proc.communicate()
+    try:
+        out, err = proc.communicate(timeout=minutes * 60 + 300)
+    except subprocess.TimeoutExpired:
+        _stop_baseline(proc)
+        raise RuntimeError(
+            "the other checkout's bench did not finish 5 min after this one") from None
     if proc.returncode != 0:
-        raise RuntimeError(f"the other checkout's bench exited {proc.returncode}:\n{out}")
+        tail = "".join(err.splitlines(keepends=True)[-20:])
+        raise RuntimeError(f"the other checkout's bench exited {proc.returncode}:\n{out}{tail}")
     lines = [line.strip() for line in out.splitlines()]
     medians = [line.split() for line in lines if line.startswith("cpu_percent")]
     if not medians:
@@ -165,12 +183,11 @@ def main() -> int:
             r = one_run(args.minutes, args.pose_rate, not args.no_mcra, not args.no_record,
                         extra)
         except BaseException:
-            if other is not None:  # SIGINT: its ``finally`` stops its daemon and fakes
-                other.send_signal(signal.SIGINT)
-                other.wait()
+            if other is not None:
+                _stop_baseline(other)
             raise
         if other is not None:
-            r["baseline_cpu_percent"] = _baseline_cpu_percent(other)
+            r["baseline_cpu_percent"] = _baseline_cpu_percent(other, args.minutes)
             r["cpu_ratio"] = r["cpu_percent"] / r["baseline_cpu_percent"]
         results.append(r)
         print("  " + "  ".join(f"{key} {v:.3f}" if key == "cpu_ratio" else f"{key} {v:.2f}"
