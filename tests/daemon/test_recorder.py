@@ -90,8 +90,9 @@ def test_a_failing_later_encoder_loses_its_messages_only_and_says_so(
     assert rec.stats.dropped == 1 and rec.stats.messages == 2
     assert [m.data for m in read_recording(rec.paths[0]).messages] == [b"x", b"y"]
     failures = [r for r in caplog.records if "could not be encoded" in r.getMessage()]
-    assert len(failures) == 1 and failures[0].exc_info is not None
-    assert "no such frame" in str(failures[0].exc_info[1])
+    assert len(failures) == 1
+    exc_info = failures[0].exc_info
+    assert isinstance(exc_info, tuple) and "no such frame" in str(exc_info[1])
 
 
 def test_flushes_within_the_interval_while_open(tmp_path: Path) -> None:
