@@ -18,8 +18,6 @@ a core.
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import random
 import statistics
 import sys
 import time
@@ -32,22 +30,8 @@ from daemon.config import config_from_dict
 from daemon.pose_json import encode_pose
 from daemon.pose_outputs import PoseOutputs
 from daemon.sample_codec import sample_json
-from fusion.measurements import Estimate, ImuSample, NavState, WheelSample, YawGyroSample
-from fusion.rotation import euler_quat
-
-
-def _estimates(n: int, seed: int = 5) -> list[Estimate]:
-    """Varied poses 20 ms apart: every angle and sigma differs, as on a drive."""
-    rng = random.Random(seed)
-    names = [f.name for f in dataclasses.fields(Estimate) if f.name not in ("t", "state")]
-    out = []
-    for i in range(n):
-        kw = {k: rng.uniform(-3.0, 3.0) for k in names}
-        kw.update({k: abs(v) * 0.1 for k, v in kw.items() if k.startswith("std")})
-        kw["qw"], kw["qx"], kw["qy"], kw["qz"] = euler_quat(
-            rng.uniform(-0.2, 0.2), rng.uniform(-0.2, 0.2), rng.uniform(-3.0, 3.0))
-        out.append(Estimate(t=100.0 + 0.02 * i, state=NavState.NAVIGATING, **kw))
-    return out
+from fusion.measurements import ImuSample, WheelSample, YawGyroSample
+from tests.daemon.estimates import varied_estimates
 
 
 def _us_per_call(fn: Callable[[int], object], calls: int, runs: int) -> float:
@@ -66,7 +50,7 @@ def main() -> int:
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--calls", type=int, default=2000)
     args = ap.parse_args()
-    ests = _estimates(args.calls)
+    ests = varied_estimates(args.calls, seed=5)
     outputs = PoseOutputs.from_config(config_from_dict({"version": 1}))
     frame = outputs.frame
     forms = [outputs.make(e, i, 1.7e9, 0, ros=False) for i, e in enumerate(ests)]

@@ -4,29 +4,12 @@ message, the IMU's mounting once a second, and unchanged by the poses made after
 
 from __future__ import annotations
 
-import dataclasses
-import random
-
 from daemon.channels import FRAMES, LOCATION, ODOMETRY, POSE_IN_FRAME
 from daemon.config import config_from_dict
 from daemon.pose_outputs import PoseOutputs
-from fusion.measurements import Estimate, NavState
-from fusion.rotation import euler_quat
+from tests.daemon.estimates import varied_estimates
 
 POSE_RATE_HZ = 50.0
-
-
-def _estimates(n: int, seed: int = 3) -> list[Estimate]:
-    rng = random.Random(seed)
-    names = [f.name for f in dataclasses.fields(Estimate) if f.name not in ("t", "state")]
-    out = []
-    for i in range(n):
-        kw = {k: rng.uniform(-3.0, 3.0) for k in names}
-        kw.update({k: abs(v) * 0.1 for k, v in kw.items() if k.startswith("std")})
-        kw["qw"], kw["qx"], kw["qy"], kw["qz"] = euler_quat(
-            rng.uniform(-0.2, 0.2), rng.uniform(-0.2, 0.2), rng.uniform(-3.0, 3.0))
-        out.append(Estimate(t=100.0 + i / POSE_RATE_HZ, state=NavState.NAVIGATING, **kw))
-    return out
 
 
 def _outputs() -> PoseOutputs:
@@ -35,7 +18,7 @@ def _outputs() -> PoseOutputs:
 
 
 def test_recorded_forms_are_the_fusion_threads_and_stay_so() -> None:
-    ests = _estimates(int(3 * POSE_RATE_HZ))
+    ests = varied_estimates(int(3 * POSE_RATE_HZ), seed=3, rate_hz=POSE_RATE_HZ)
     corrections = [0 if i < 70 else 1 for i in range(len(ests))]  # a set_pose at pose 70
     eager, later = _outputs(), _outputs()
     made_at_once, kept = [], []
