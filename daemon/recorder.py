@@ -7,10 +7,10 @@ a second, each costing more CPU than the record). What only the recording wants 
 there too, in the batch: the samples' JSON, and the ROS 2 and Foxglove forms of the poses
 (:meth:`Recorder.later`), so the fusion thread publishes sooner and spends less. Files go to
 the configured directory as ``aided-ins-<UTC start>-<n>.mcap`` and are rotated at the
-configured size. The writer flushes
-(completes the current chunk and writes it) at least every ``flush_interval_s``, so a crash
-loses at most that much. Any OSError (ENOSPC above all) stops recording, says why in
-:attr:`Recorder.error`, and drops further records; navigation carries on.
+configured size. The writer flushes (completes the current chunk and writes it) at least
+every ``flush_interval_s``, so a crash loses at most that much. Any OSError (ENOSPC above
+all) stops recording, says why in :attr:`Recorder.error`, and drops further records;
+navigation carries on.
 
 Channels, their encodings and schemas: :mod:`daemon.channels` (the same table the live Foxglove
 view uses).
@@ -56,9 +56,10 @@ _RAW_FORMAT = {
                      "the data; publish_time: host monotonic ns at receipt",
 }
 
-# A queued record: its bytes; a sample the writer encodes; or a callable giving the (topic,
-# bytes) of messages the writer encodes (:meth:`Recorder.later`).
-Payload = bytes | Sample | Callable[[], list[tuple[str, bytes]]]
+# The (topic, bytes) of messages the writer encodes when it writes them (:meth:`Recorder.later`).
+Encoder = Callable[[], list[tuple[str, bytes]]]
+# A queued record: its bytes, a sample the writer encodes, or an encoder.
+Payload = bytes | Sample | Encoder
 
 
 def can_record(arbitration_id: int, data: bytes, is_extended: bool = False,
@@ -154,8 +155,7 @@ class Recorder:
         else:
             self._put(encoded[0], t_ns, encoded[1], log_ns)
 
-    def later(self, t_ns: int, log_ns: int, encode: Callable[[], list[tuple[str, bytes]]]
-              ) -> None:
+    def later(self, t_ns: int, log_ns: int, encode: Encoder) -> None:
         """Messages the writer thread encodes when it writes them: ``encode()`` gives their
         (topic, bytes), each logged at ``t_ns`` / ``log_ns``. It must read only what no other
         thread changes. One that raises loses its messages, counted in ``stats.dropped`` and

@@ -526,15 +526,15 @@ class Service:
         if rec is None and live is None:
             return
         t_ns, log_ns = time.monotonic_ns(), forms.views.stamp_ns
-        pose_topic = f"{self.cfg.zenoh.prefix.rstrip('/')}/pose"
         if live is not None:
+            pose_topic = f"{self.cfg.zenoh.prefix.rstrip('/')}/pose"
             for topic, data in [(pose_topic, forms.json), *outputs.recorded(forms)]:
                 live.log(topic, log_ns, data)
                 if rec is not None:
                     rec.message(topic, t_ns, data, log_ns)
         elif rec is not None:
             # The recording's other forms are made in its writer thread, off this one.
-            rec.message(pose_topic, t_ns, forms.json, log_ns)
+            rec.pose(t_ns, forms.json, log_ns)
             rec.later(t_ns, log_ns, functools.partial(outputs.recorded, forms))
 
     def _judge(self, now: float) -> None:
