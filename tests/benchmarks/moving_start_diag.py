@@ -6,8 +6,13 @@ position error of the filter's (delayed) state, heading error, odometer scale es
 its sigma against the drawn tyre radius, the accelerometer and gyro bias errors against the
 simulator's biases, and the along-track velocity error.
 
+``--without`` switches simulator error sources off. ``--pin`` tells the filter, the moment it
+starts, the simulator's values of some states (scale, bias, tilt) and makes them certain: what
+a start that knew them would reach (a peeking filter, to find what a start lacks, never a
+result). ``--summary`` prints one line per seed, its mean horizontal error over the rows.
+
 Run: ``.venv/bin/python tests/benchmarks/moving_start_diag.py --seed 1
-[--scenario moving-start] [--every 5] [--summary]``.
+[--scenario moving-start] [--every 5] [--without LIST] [--pin LIST] [--summary --seeds 10]``.
 """
 
 from __future__ import annotations
@@ -19,16 +24,50 @@ from dataclasses import replace
 
 import numpy as np
 
-from fusion.ekf import A0, BA0, BG0, P0, SC, V0
+from fusion.ekf import A0, BA0, BG0, BK, P0, SC, V0
+from fusion.navfilter import NavFilter
 from fusion.pipeline import Pipeline, PipelineConfig
+from fusion.rotation import euler_quat
 from fusion.sim import SensorErrors, datasheet, simulate
+
+PINNABLE = ("scale", "bias", "tilt")
+
+
+def _pin(f: NavFilter, what: frozenset[str], sim, true_scale: float, tr: np.ndarray) -> None:
+    """The simulator's values of ``what`` into the filter, their covariance rows made nil."""
+    P = f.ekf.P
+
+    def certain(i: int) -> None:
+        P[i, :] = 0.0
+        P[:, i] = 0.0
+        P[i, i] = 1e-14
+
+    if "scale" in what:
+        f.scale = true_scale
+        certain(SC)
+    if "bias" in what:
+        kb = min(int(np.searchsorted(sim.imu_bias[:, 0], f.tj)), len(sim.imu_bias) - 1)
+        f.ba = [float(b) for b in sim.imu_bias[kb, 1:4]]
+        f.bg = [float(b) for b in sim.imu_bias[kb, 4:7]]
+        f.kvh.bias_rad_s = float(sim.drawn.yaw_gyro_bias_rad_s)
+        for i in (*range(BG0, BG0 + 3), *range(BA0, BA0 + 3), BK):
+            certain(i)
+    if "tilt" in what:
+        nav = f.nav
+        _, _, yaw = nav.euler()
+        nav.qw, nav.qx, nav.qy, nav.qz = euler_quat(math.radians(tr[7]), math.radians(tr[8]),
+                                                    yaw)
+        certain(A0)
+        certain(A0 + 1)
 
 
 def trace(scenario: str, seed: int, every: float, mode: str = "extended",
-          config_edit=None, errors=None) -> dict[str, np.ndarray]:
+          config_edit=None, errors=None, pin: frozenset[str] = frozenset()
+          ) -> dict[str, np.ndarray]:
     """``errors``: the simulator's error models (default: the realistic ones); the filter is
     told the default datasheet whatever they are, so one source can be switched off (each has
-    its own seed stream: the others' draws stay) to see its share."""
+    its own seed stream: the others' draws stay) to see its share. ``pin``: states told the
+    simulator's values at the filter's first step (:data:`PINNABLE`)."""
     sim = simulate(scenario, seed, errors)
     ds = sim.dataset
     ds = replace(ds, meta=replace(ds.meta, sensors=datasheet(SensorErrors())))
@@ -47,6 +86,7 @@ def trace(scenario: str, seed: int, every: float, mode: str = "extended",
     a = 0
     rows = []
     next_t = -math.inf
+    pinned = not pin
     for i in range(len(imu)):
         t = imu[i, 0]
         while a < len(events) and events[a][0] <= t:
@@ -58,6 +98,10 @@ def trace(scenario: str, seed: int, every: float, mode: str = "extended",
             a += 1
         pipe.imu(*imu[i, :7])
         f = pipe.filter
+        if f is not None and not pinned:
+            k = min(int(np.searchsorted(truth[:, 0], f.tj)), len(truth) - 1)
+            _pin(f, pin, sim, true_scale, truth[k])
+            pinned = True
         if f is None or f.tj < next_t:
             continue
         next_t = f.tj + every if next_t == -math.inf else next_t + every
@@ -103,6 +147,13 @@ def main() -> int:
     parser.add_argument("--scenario", default="moving-start")
     parser.add_argument("--every", type=float, default=5.0)
     parser.add_argument("--mode", default="extended")
+    parser.add_argument("--pin", default="", metavar="LIST",
+                        help="states given the simulator's values at the start and made "
+                             f"certain, comma-separated: {', '.join(PINNABLE)}")
+    parser.add_argument("--summary", action="store_true",
+                        help="one line per seed: the mean horizontal error over the rows")
+    parser.add_argument("--seeds", type=int, default=0,
+                        help="with --summary: seeds 0..N-1 (default: --seed only)")
     parser.add_argument("--without", default="", metavar="LIST",
                         help="simulator error sources off, comma-separated: vibration, "
                              "kvh-bias, tyre, accel-bias, gyro-bias")
@@ -114,7 +165,21 @@ def main() -> int:
     for name in filter(None, args.without.split(",")):
         errors = (errors.without_vibration() if name == "vibration"
                   else replace(errors, **off[name]))  # type: ignore[arg-type]
-    tr = trace(args.scenario, args.seed, args.every, args.mode, errors=errors)
+    pin = frozenset(filter(None, args.pin.split(",")))
+    if pin - set(PINNABLE):
+        parser.error(f"--pin: unknown {', '.join(sorted(pin - set(PINNABLE)))}; "
+                     f"choose from {', '.join(PINNABLE)}")
+    if args.summary:
+        seeds = range(args.seeds) if args.seeds else [args.seed]
+        means = []
+        for seed in seeds:
+            tr = trace(args.scenario, seed, args.every, args.mode, errors=errors, pin=pin)
+            means.append(float(np.mean(np.hypot(tr["along"], tr["cross"]))))
+            print(f"{args.scenario} seed {seed}: mean horizontal {means[-1]:.3f} m", flush=True)
+        print(f"median {float(np.median(means)):.3f} m, worst {max(means):.3f} m "
+              f"(without: {args.without or 'none'}; pinned: {args.pin or 'none'})")
+        return 0
+    tr = trace(args.scenario, args.seed, args.every, args.mode, errors=errors, pin=pin)
     shown = ("t", "v", "along", "cross", "sig_h", "dv_al", "dpsi_deg", "sig_psi", "droll",
              "dpitch", "dscale", "sig_sc", "dbax", "dbay", "sig_ba", "dbgz_dh", "sig_bgz")
     print(f"{args.scenario} seed {args.seed}: true scale {tr['true_scale'][0]:+.5f}")
