@@ -23,8 +23,16 @@ from daemon.messages import SetPose
 from daemon.timescale import TimeScale
 from fusion.measurements import Estimate, ImuSample, NavState, WheelSample, YawGyroSample
 from fusion.navstate import Prior
+from fusion.pipeline import DEGRADED_HEADING_UNSEEN, DEGRADED_IMU_OUTAGE, DEGRADED_NOT_FUSED
 
 log = logging.getLogger(__name__)
+
+# The pipeline's reasons for a degraded pose as the status names them (problem, words).
+_PIPELINE_PROBLEMS = {
+    DEGRADED_IMU_OUTAGE: ("imu", "outage bridged by dead reckoning"),
+    DEGRADED_NOT_FUSED: ("aiding", "not fused"),
+    DEGRADED_HEADING_UNSEEN: ("heading", "unknown since an outage"),
+}
 
 Sample = ImuSample | YawGyroSample | WheelSample
 
@@ -220,12 +228,12 @@ class NavCore:
         return out
 
     def _pipeline_problem(self) -> dict[str, str]:
-        """The pipeline's own judgement when the aiding streams are fine: samples arrive but
-        none could be fused, or the heading was lost over an outage."""
+        """The pipeline's own judgement when the aiding streams are fine: the pose bridges an
+        IMU outage, samples arrive but none could be fused, or the heading was lost over an
+        outage."""
         reason = str(getattr(self.pipeline, "degraded_reason", ""))
-        if reason.startswith("heading unknown"):
-            return {"heading": "unknown since an outage"}
-        return {"aiding": "not fused"}
+        name, words = _PIPELINE_PROBLEMS.get(reason, ("fusion", reason or "degraded"))
+        return {name: words}
 
     def _publishable(self, estimates: list[Estimate]) -> list[Estimate]:
         out: list[Estimate] = []

@@ -51,6 +51,11 @@ _DEG = math.pi / 180.0
 # A heading no aid sees beyond this (one sigma) leaves the pose degraded until a set_pose:
 # 1° turns the track by 1.7 % of the distance driven, more than the filter's own error grows.
 UNSEEN_HEADING_DEGRADED_RAD = 1.0 * _DEG
+# Why a pose is degraded (``Pipeline.degraded_reason``), each its own words: the daemon names
+# the problem in its status by them.
+DEGRADED_IMU_OUTAGE = "imu outage"
+DEGRADED_NOT_FUSED = "no velocity aiding fused"
+DEGRADED_HEADING_UNSEEN = "heading unknown since an outage (set_pose heals it)"
 
 __all__ = ["Denoiser", "PassThrough", "Pipeline", "PipelineConfig", "make_denoiser"]
 
@@ -440,11 +445,11 @@ class Pipeline:
             # Degraded while no velocity aiding was fused for a while, or while the prediction
             # spans an IMU outage; navigating again once both are over.
             if self.predictor.blind:
-                self.degraded_reason = "imu outage"
+                self.degraded_reason = DEGRADED_IMU_OUTAGE
             elif f.tj - f.last_aid_t > self.config.degraded_after_s:
-                self.degraded_reason = "no velocity aiding fused"
+                self.degraded_reason = DEGRADED_NOT_FUSED
             elif f.unseen.var_rad2 > UNSEEN_HEADING_DEGRADED_RAD ** 2:
-                self.degraded_reason = "heading unknown since an outage (set_pose heals it)"
+                self.degraded_reason = DEGRADED_HEADING_UNSEEN
             else:
                 self.degraded_reason = ""
             self.state = NavState.DEGRADED if self.degraded_reason else NavState.NAVIGATING

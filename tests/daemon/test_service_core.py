@@ -158,3 +158,20 @@ def test_a_heading_lost_over_an_outage_is_named_as_the_problem() -> None:
     core.pipeline.set_pose(0.0)
     trace = _run(core, 0.5, t0=104.5)
     assert trace[-1][1] is NavState.NAVIGATING and trace[-1][2] == {}
+
+
+def test_an_imu_outage_is_named_as_the_problem_until_the_prediction_is_past_it() -> None:
+    core = NavCore(_cfg(), make_pipeline(_cfg()))
+    trace = _run(core, 4.0)
+    assert trace[-1][1] is NavState.NAVIGATING
+    # 3 s without IMU samples (the aiding goes on meanwhile), then the IMU again: the pose
+    # bridges the gap by dead reckoning until the filter has passed it.
+    for k in range(300):
+        t = 104.0 + k / 100
+        core.push(YawGyroSample(t, 0.0, True))
+        core.push(WheelSample(t, 0.0, 0.0, True))
+    trace = _run(core, 0.05, t0=107.0)
+    assert trace[-1][1] is NavState.DEGRADED
+    assert trace[-1][2] == {"imu": "outage bridged by dead reckoning"}
+    trace = _run(core, 2.0, t0=107.05)  # the filter past the gap: navigating, nothing named
+    assert trace[-1][1] is NavState.NAVIGATING and trace[-1][2] == {}
