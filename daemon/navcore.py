@@ -23,7 +23,12 @@ from daemon.messages import SetPose
 from daemon.timescale import TimeScale
 from fusion.measurements import Estimate, ImuSample, NavState, WheelSample, YawGyroSample
 from fusion.navstate import Prior
-from fusion.pipeline import DEGRADED_HEADING_UNSEEN, DEGRADED_IMU_OUTAGE, DEGRADED_NOT_FUSED
+from fusion.pipeline import (
+    DEGRADED_HEADING_UNSEEN,
+    DEGRADED_IMU_OUTAGE,
+    DEGRADED_NOT_FUSED,
+    DEGRADED_POSITION_UNKNOWN,
+)
 
 log = logging.getLogger(__name__)
 
@@ -31,7 +36,8 @@ log = logging.getLogger(__name__)
 _PIPELINE_PROBLEMS = {
     DEGRADED_IMU_OUTAGE: ("imu", "outage bridged by dead reckoning"),
     DEGRADED_NOT_FUSED: ("aiding", "not fused"),
-    DEGRADED_HEADING_UNSEEN: ("heading", "unknown since an outage"),
+    DEGRADED_POSITION_UNKNOWN: ("position", "unknown"),
+    DEGRADED_HEADING_UNSEEN: ("heading", "unknown"),
 }
 
 Sample = ImuSample | YawGyroSample | WheelSample
@@ -165,12 +171,15 @@ class NavCore:
         if r == SetPose():
             log.warning("set_pose without any value; ignored")
             return False
+        # The heading first: turning the delayed filter turns the motion the published pose
+        # made since, which would move a position set before it (52 m at 15 m/s over the
+        # 3.5 s of MCRA's delay, turned by 100°: 80 m).
+        if r.heading_deg is not None:
+            set_heading(math.radians(r.heading_deg))
         if r.latitude_deg is not None or r.longitude_deg is not None or r.height_m is not None:
             set_position(None if r.latitude_deg is None else math.radians(r.latitude_deg),
                          None if r.longitude_deg is None else math.radians(r.longitude_deg),
                          r.height_m)
-        if r.heading_deg is not None:
-            set_heading(math.radians(r.heading_deg))
         self.set_pose_applied += 1
         return True
 
@@ -229,8 +238,8 @@ class NavCore:
 
     def _pipeline_problem(self) -> dict[str, str]:
         """The pipeline's own judgement when the aiding streams are fine: the pose bridges an
-        IMU outage, samples arrive but none could be fused, or the heading was lost over an
-        outage."""
+        IMU outage, samples arrive but none could be fused, or the position or the heading is
+        unknown (an in-motion start away from the start pose, an outage no aid saw)."""
         reason = str(getattr(self.pipeline, "degraded_reason", ""))
         name, words = _PIPELINE_PROBLEMS.get(reason, ("fusion", reason or "degraded"))
         return {name: words}

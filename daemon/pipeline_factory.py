@@ -28,6 +28,8 @@ def pipeline_from_config(cfg: Config, time_scale: TimeScale | None = None,
         origin_height_m=pose.height_m,
         initial_heading_deg=pose.heading_deg,
         alignment_duration_s=cfg.fusion.alignment_s,
+        # initial_pose is where the truck parks: no pose for a start on the road.
+        start_pose_in_motion=False,
         imu_rate_hz=cfg.sensors.imu_rate_hz,
         mcra=cfg.fusion.noise_reduction == "mcra",
         mcra_params=cfg.fusion.mcra,

@@ -51,11 +51,15 @@ _DEG = math.pi / 180.0
 # A heading no aid sees beyond this (one sigma) leaves the pose degraded until a set_pose:
 # 1° turns the track by 1.7 % of the distance driven, more than the filter's own error grows.
 UNSEEN_HEADING_DEGRADED_RAD = 1.0 * _DEG
+# A horizontal position known no better than this (m, one sigma) is not known: the pose is
+# degraded until a set_pose position (an in-motion start away from the start pose).
+UNKNOWN_POSITION_DEGRADED_M = 1000.0
 # Why a pose is degraded (``Pipeline.degraded_reason``), each its own words: the daemon names
 # the problem in its status by them.
 DEGRADED_IMU_OUTAGE = "imu outage"
 DEGRADED_NOT_FUSED = "no velocity aiding fused"
-DEGRADED_HEADING_UNSEEN = "heading unknown since an outage (set_pose heals it)"
+DEGRADED_POSITION_UNKNOWN = "position unknown (a set_pose position heals it)"
+DEGRADED_HEADING_UNSEEN = "heading unknown to every aid (a set_pose heading heals it)"
 
 __all__ = ["Denoiser", "PassThrough", "Pipeline", "PipelineConfig", "make_denoiser"]
 
@@ -233,7 +237,15 @@ class Pipeline:
             ekf.inflate(P0, var_n)
             ekf.inflate(P0 + 1, var_e)
             f.unseen.clear()
-        d = math.remainder(heading_rad - nav.euler()[2], 2.0 * math.pi)
+        # The heading is the truck's now: the turn from the delayed filter's time to now (the
+        # prediction's) stays, the filter turns by the difference from the prediction.
+        pub = self.predictor
+        if pub.published:
+            pub.publish(self._k, self._last_t)
+            now_yaw = pub.pose.yaw_rad
+        else:
+            now_yaw = nav.euler()[2]
+        d = math.remainder(heading_rad - now_yaw, 2.0 * math.pi)
         nav.correct(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, d)
         # The vehicle moves along its body: its velocity turns with the heading.
         cd, sd = math.cos(d), math.sin(d)
@@ -248,6 +260,9 @@ class Pipeline:
             f.kvh.start(f.kvh.yaw_rad, f.tj, var)
         f.corrected = f.cov_changed = f.jumped = True
         self._rebase()
+        if pub.published:
+            # The pose now, turned with the filter: where a set_position next moves it from.
+            pub.publish(self._k, self._last_t)
 
     def set_position(self, latitude_rad: float | None = None, longitude_rad: float | None = None,
                      height_m: float | None = None) -> None:
@@ -442,12 +457,16 @@ class Pipeline:
         self.counters.published += 1
         state = self.state
         if not self.config.free and state in (NavState.NAVIGATING, NavState.DEGRADED):
-            # Degraded while no velocity aiding was fused for a while, or while the prediction
-            # spans an IMU outage; navigating again once both are over.
+            # Degraded while no velocity aiding was fused for a while, while the prediction
+            # spans an IMU outage, while the position or the heading is unknown; navigating
+            # again once all are over.
+            P = f.ekf.P
             if self.predictor.blind:
                 self.degraded_reason = DEGRADED_IMU_OUTAGE
             elif f.tj - f.last_aid_t > self.config.degraded_after_s:
                 self.degraded_reason = DEGRADED_NOT_FUSED
+            elif P[P0, P0] + P[P0 + 1, P0 + 1] > UNKNOWN_POSITION_DEGRADED_M ** 2:
+                self.degraded_reason = DEGRADED_POSITION_UNKNOWN
             elif f.unseen.var_rad2 > UNSEEN_HEADING_DEGRADED_RAD ** 2:
                 self.degraded_reason = DEGRADED_HEADING_UNSEEN
             else:

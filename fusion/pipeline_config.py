@@ -33,6 +33,11 @@ class PipelineConfig:
     min_alignment_s: float = 2.0
     # An in-motion start averages this long (s) of specific force, rates and wheel speed.
     moving_window_s: float = 0.5
+    # Whether the start pose (origin, initial heading) is also that of an in-motion start. A
+    # dataset's meta.toml gives the pose of its first sample: yes. The daemon's initial_pose is
+    # where the truck parks: no, so an in-motion start without a saved state or a set_pose
+    # knows neither where the truck is nor which way it faces, and says so (fusion.start).
+    start_pose_in_motion: bool = True
     imu_rate_hz: float = 200.0
     mcra: bool = True
     mcra_params: McraParams = field(default_factory=McraParams)

@@ -26,6 +26,13 @@ Three ways in, chosen from what the samples show, never from an assumption they 
 The initial heading comes from, in order: a ``set_pose``, a restored state, the configuration.
 :attr:`Initialiser.info` says which way was taken and how good it was.
 
+Where the configured start pose is where the truck parks (the daemon's ``initial_pose``,
+``PipelineConfig.start_pose_in_motion`` false), an in-motion start with no restored state and no
+``set_pose`` does not know where the truck is or which way it faces: it starts there all the same
+(velocity, attitude, biases and the motion since are as good as ever), with a position sigma of
+:data:`UNKNOWN_HORIZONTAL_STD_M` and the heading unknown beside the filter
+(:mod:`fusion.unseen_heading`), and the pose stays degraded until a ``set_pose`` gives them.
+
 Compiled with mypyc at install (``setup.py``): its classes cannot be subclassed or given new
 attributes from interpreted code, and replacing one of its functions at run time (a test's
 monkeypatch) does not change the compiled modules that call it. Edited, it runs interpreted
@@ -54,6 +61,12 @@ from fusion.strapdown import Strapdown
 log = logging.getLogger(__name__)
 
 _DEG = math.pi / 180.0
+# An in-motion start that knows neither its position nor its heading: the position's one sigma
+# (m), far beyond what the filter's own error reaches, and the heading's variance, uniform
+# over the circle (rad²; kept unseen, fusion.unseen_heading).
+UNKNOWN_HORIZONTAL_STD_M = 10_000.0
+UNKNOWN_VERTICAL_STD_M = 100.0
+UNKNOWN_HEADING_VAR_RAD2 = math.pi ** 2 / 3.0
 _BLOCK_S = 0.2  # the rest detector's block
 _BLOCKS = 5  # blocks it looks at (1 s)
 
@@ -224,6 +237,9 @@ class StartInfo:
     speed_mps: float = 0.0
     age_s: float | None = None  # restored: how old the saved state was
     t: float = 0.0
+    # An in-motion start away from the start pose, without a saved state or a set_pose.
+    position_known: bool = True
+    heading_known: bool = True
     notes: list[str] = field(default_factory=list)
 
     def words(self) -> str:
@@ -238,13 +254,16 @@ class StartInfo:
             return "not started"
         source = {"set_pose": "a set_pose", "restored": "the saved state"}.get(
             self.heading_source, "the configuration")
-        return f"{text}, heading from {source}"
+        position = "" if self.position_known else ", position unknown"
+        heading = f"heading from {source}" if self.heading_known else "heading unknown"
+        return f"{text}{position}, {heading}"
 
     def as_dict(self) -> dict[str, object]:
         return {"way": self.way, "words": self.words(), "heading_source": self.heading_source,
                 "span_s": round(self.span_s, 3), "speed_mps": round(self.speed_mps, 3),
                 "age_s": None if self.age_s is None else round(self.age_s, 3),
-                "t": self.t, "notes": list(self.notes)}
+                "t": self.t, "position_known": self.position_known,
+                "heading_known": self.heading_known, "notes": list(self.notes)}
 
 
 @dataclass(slots=True)
@@ -638,9 +657,21 @@ class Initialiser:
             ekf.P += var_sc * np.outer(j, j)
         source = ("restored" if way_info == "restored-moving"
                   and self.heading_source != "set_pose" else self.heading_source)
-        info = StartInfo(way_info, source, span_s=t - m.t0, speed_mps=v, age_s=age)
+        # Away from the start pose (it is where the truck parks) with nothing restored: the
+        # truck is somewhere, facing some way; the rest of the state is as good as ever.
+        away = way_info == "in-motion" and not cfg.start_pose_in_motion
+        position_known = not away or self.position_from_set_pose
+        heading_known = not away or source == "set_pose"
+        if not position_known:
+            for i, std in enumerate((UNKNOWN_HORIZONTAL_STD_M, UNKNOWN_HORIZONTAL_STD_M,
+                                     UNKNOWN_VERTICAL_STD_M)):
+                ekf.decouple(P0 + i, std ** 2)
+        info = StartInfo(way_info, source, span_s=t - m.t0, speed_mps=v, age_s=age,
+                         position_known=position_known, heading_known=heading_known)
         unseen = (prior.state.unseen_heading_var_rad2
                   if prior is not None and source == "restored" else 0.0)
+        if not heading_known:
+            unseen = UNKNOWN_HEADING_VAR_RAD2
         return StartState(nav, ekf, gyro_bias, accel_bias, kvh_bias, scale, yaw, info,
                           unseen_heading_var_rad2=unseen)
 

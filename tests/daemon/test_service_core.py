@@ -153,7 +153,7 @@ def test_a_heading_lost_over_an_outage_is_named_as_the_problem() -> None:
     core.pipeline.filter.unseen.add(math.radians(10.0) ** 2, nav.lat, nav.lon, nav.h)
     trace = _run(core, 0.5, t0=104.0)
     assert trace[-1][1] is NavState.DEGRADED
-    assert trace[-1][2] == {"heading": "unknown since an outage"}
+    assert trace[-1][2] == {"heading": "unknown"}
     assert math.degrees(core.last_estimate.std_yaw_rad) > 10.0
     core.pipeline.set_pose(0.0)
     trace = _run(core, 0.5, t0=104.5)
@@ -175,3 +175,9 @@ def test_an_imu_outage_is_named_as_the_problem_until_the_prediction_is_past_it()
     assert trace[-1][2] == {"imu": "outage bridged by dead reckoning"}
     trace = _run(core, 2.0, t0=107.05)  # the filter past the gap: navigating, nothing named
     assert trace[-1][1] is NavState.NAVIGATING and trace[-1][2] == {}
+
+
+def test_the_daemons_initial_pose_is_where_the_truck_parks_not_a_pose_on_the_road() -> None:
+    """fusion.start: an in-motion start of the daemon with nothing restored and no set_pose
+    starts with its position and heading unknown (a dataset's pose holds in motion)."""
+    assert make_pipeline(_cfg()).config.start_pose_in_motion is False

@@ -16,7 +16,7 @@ import pytest
 
 from fusion.dead_reckoning import DeadReckoning
 from fusion.metrics import consistency
-from fusion.pipeline import PipelineConfig
+from fusion.pipeline import DEGRADED_HEADING_UNSEEN, PipelineConfig
 from fusion.replay import replay
 from fusion.sim import simulate
 
@@ -65,7 +65,7 @@ def test_an_outage_of_every_stream_at_once_stays_inside_3_sigma(seed: int, start
     unseen_deg = np.degrees(np.sqrt(pipe.filter.unseen.var_rad2))
     assert unseen_deg > 1.0
     assert pipe.status()["unseen_heading_std_deg"] == pytest.approx(unseen_deg)
-    assert pipe.degraded_reason.startswith("heading unknown since an outage"), (
+    assert pipe.degraded_reason == DEGRADED_HEADING_UNSEEN, (
         pipe.degraded_reason, unseen_deg)
 
 
@@ -119,7 +119,7 @@ def test_a_restart_on_the_road_keeps_the_unseen_heading() -> None:
     poses, first, second = replay_with_restart(sim, cfg, 150.0, 1.0)
     assert second.start_info.way == "restored-moving"
     assert second.filter.unseen.var_rad2 == pytest.approx(first.filter.unseen.var_rad2)
-    assert second.degraded_reason.startswith("heading unknown since an outage")
+    assert second.degraded_reason == DEGRADED_HEADING_UNSEEN
     inside = consistency(poses[poses[:, 0] > 151.0], ds.truth)
     assert min(inside.values()) >= 0.99, inside
 

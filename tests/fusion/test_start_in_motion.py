@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 
+from fusion.measurements import NavState
 from fusion.pipeline import Pipeline, PipelineConfig
 from fusion.sim import SensorErrors, simulate
 from tests.fusion.streaming import feed
@@ -83,3 +84,63 @@ def test_a_restart_while_driving_levels_with_the_saved_biases() -> None:
     assert abs(truth[k, 0] - poses[i, 0]) < 1e-6
     assert poses[i, 7] - truth[k, 7] == pytest.approx(0.0, abs=0.08)  # roll, deg
     assert poses[i, 8] - truth[k, 8] == pytest.approx(0.0, abs=0.08)  # pitch, deg
+
+
+def test_a_start_on_the_road_away_from_the_parking_pose_says_it_knows_neither_where_nor_which_way(
+) -> None:
+    """The daemon's start pose is where the truck parks. Started on the road with nothing to
+    restore, it is somewhere else, facing some other way: the first pose and every one after
+    it must be degraded with sigmas that hold the truth, until a set_pose gives both."""
+    from dataclasses import replace
+
+    from fusion.earth import LocalFrame
+    from fusion.pipeline import DEGRADED_POSITION_UNKNOWN, UNKNOWN_POSITION_DEGRADED_M
+
+    sim = simulate("moving-start", 2)
+    ds = sim.dataset
+    truth = ds.truth
+    assert truth is not None
+    # Parked 2 km north-east of where the data begin, facing 100° away.
+    depot = replace(PipelineConfig.from_meta(ds.meta, "extended"), start_pose_in_motion=False)
+    depot.origin_latitude_deg += 0.012
+    depot.origin_longitude_deg += 0.012
+    depot.initial_heading_deg += 100.0
+    pipe = Pipeline(depot)
+    data_frame = LocalFrame(math.radians(ds.meta.origin.latitude_deg),
+                            math.radians(ds.meta.origin.longitude_deg), ds.meta.origin.height_m)
+
+    def errors_in_sigmas() -> tuple[float, float]:
+        p = pipe.predictor.pose
+        k = int(np.argmin(np.abs(truth[:, 0] - p.t)))
+        n, e, _ = data_frame.ned(p.latitude_rad, p.longitude_rad, p.height_m)
+        return (max(abs(n - truth[k, 1]) / p.std_north_m, abs(e - truth[k, 2]) / p.std_east_m),
+                max(abs(p.vn - truth[k, 4]) / p.std_vn, abs(p.ve - truth[k, 5]) / p.std_ve))
+
+    before, after = [], []
+    healed_at = math.inf
+    for t in feed(pipe, ds):
+        if pipe.filter is None:
+            continue
+        if pipe.start_info.t + 20.0 <= t < healed_at:  # a set_pose of the truth, 20 s in
+            p = pipe.predictor.pose
+            k = int(np.argmin(np.abs(truth[:, 0] - p.t)))
+            lat, lon, h = data_frame.geodetic(truth[k, 1], truth[k, 2], truth[k, 3])
+            pipe.set_pose(math.radians(truth[k, 9]))  # the heading first, as the daemon does
+            pipe.set_position(lat, lon, h)
+            healed_at = t
+        if t < healed_at:
+            before.append((pipe.state, pipe.degraded_reason, *errors_in_sigmas(),
+                           pipe.predictor.pose.std_north_m))
+        elif t > healed_at + 1.0:
+            after.append((pipe.state, pipe.predictor.pose.std_north_m, *errors_in_sigmas()))
+        if t > healed_at + 30.0:
+            break
+    info = pipe.start_info
+    assert info.way == "in-motion" and not info.position_known and not info.heading_known
+    assert "position unknown, heading unknown" in info.words()
+    assert before and all(s is NavState.DEGRADED and r == DEGRADED_POSITION_UNKNOWN
+                          for s, r, _, _, _ in before), before[:3]
+    assert max(b[2] for b in before) < 3.0 and max(b[3] for b in before) < 3.0
+    assert min(b[4] for b in before) > UNKNOWN_POSITION_DEGRADED_M  # not the filter's own
+    assert after and all(s is NavState.NAVIGATING and std < 1.0 for s, std, _, _ in after)
+    assert max(a[2] for a in after) < 3.0 and max(a[3] for a in after) < 3.0
