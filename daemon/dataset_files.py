@@ -18,7 +18,7 @@ import numpy as np
 
 from daemon import limits
 from daemon.schema import SchemaError, build, check_bounds, dumps_toml, to_dict
-from daemon.textfile import MIB, TextFileError, decode, read_bytes, read_text
+from daemon.textfile import MIB, TextFileError, decode, read_bytes, read_text, require_regular
 from fusion.dataset import (
     IMU_COLUMNS,
     POSES_COLUMNS,
@@ -216,8 +216,11 @@ def read_csv(path: Path, columns: tuple[str, ...], ranges: Ranges | None = None)
 def read_poses(path: Path) -> FloatArray:
     """``poses.csv`` as replay writes it (with standard deviations), or in the truth columns."""
     try:
+        require_regular(path)
         with path.open("rb") as f:
             first = f.readline(64 * 1024)
+    except TextFileError as exc:
+        raise DatasetError(str(exc)) from None
     except OSError as exc:
         raise DatasetError(f"{path}: cannot read: {exc.strerror or exc}") from None
     try:
@@ -311,15 +314,34 @@ def read_dataset(directory: Path, truth: bool = True) -> Dataset:
                    wheels=streams["wheels.csv"], meta=meta, truth=streams.get("truth.csv"))
 
 
-def check_navigable(directory: Path, dataset: Dataset) -> None:
-    """What a replay needs beyond readable files: a stationary span that ends inside the data
-    (else the alignment never ends and nothing is published)."""
+# How far the IMU's sample rate may be from meta.toml's before the dataset is refused: the
+# filter scales every noise and the MCRA windows by the stated rate.
+IMU_RATE_TOLERANCE = 0.05
+
+
+def check_navigable(directory: Path, dataset: Dataset) -> list[str]:
+    """What a replay needs beyond readable files: IMU samples at the rate meta.toml states,
+    and a stationary span that ends inside the data (else the alignment never ends and nothing
+    is published). Returns what the replay should warn about: an aiding stream without rows."""
     imu, meta = dataset.imu, dataset.meta
-    last = float(imu[-1, 0]) if imu.shape[0] else -math.inf
-    if meta.alignment_end_s > last + 1.5 / meta.sensors.imu_rate_hz:
+    if imu.shape[0] == 0:
+        raise DatasetError(f"{directory / 'imu.csv'}: no data rows (a replay needs IMU samples)")
+    rate = meta.sensors.imu_rate_hz
+    if imu.shape[0] >= 3:
+        measured = 1.0 / float(np.median(np.diff(imu[:, 0])))
+        if abs(measured / rate - 1.0) > IMU_RATE_TOLERANCE:
+            raise DatasetError(f"{directory / 'meta.toml'}: sensors.imu_rate_hz = {rate:g}, "
+                               f"but imu.csv's samples come at {measured:.4g} Hz (the median "
+                               f"interval)")
+    last = float(imu[-1, 0])
+    if meta.alignment_end_s > last + 1.5 / rate:
         raise DatasetError(f"{directory / 'meta.toml'}: alignment_end_s: the stationary span "
                            f"ends at {meta.alignment_end_s:g} s, after the last IMU sample "
                            f"({last:g} s in imu.csv)")
+    return [f"{directory / name}: no data rows: the replay has no {what}"
+            for name, what, rows in (("yaw_gyro.csv", "yaw gyro aiding", dataset.yaw_gyro),
+                                     ("wheels.csv", "wheel aiding", dataset.wheels))
+            if rows.shape[0] == 0]
 
 
 def write_dataset(directory: Path, dataset: Dataset) -> None:

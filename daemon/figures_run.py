@@ -28,6 +28,8 @@ def make_figures(poses: FloatArray, truth: FloatArray, out: Path,
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    if poses.shape[0] == 0 or truth.shape[0] == 0:
+        raise ValueError(f"no data rows in the {'poses' if poses.shape[0] == 0 else 'truth'}")
     out.mkdir(parents=True, exist_ok=True)
     start, end = max(poses[0, T], truth[0, T]), min(poses[-1, T], truth[-1, T])
     ref = truth[(truth[:, T] >= start) & (truth[:, T] <= end)]

@@ -24,12 +24,29 @@ def _size_text(n: int) -> str:
     return f"{n // MIB} MiB" if n >= MIB else f"{n // KIB} KiB"
 
 
+def require_regular(path: Path) -> None:
+    """Fail unless ``path`` is a regular file (after symlinks), without opening it: opening a
+    FIFO no one writes to blocks for ever."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError as exc:
+        raise TextFileError(f"{path}: no such file") from exc
+    except OSError as exc:
+        raise TextFileError(f"{path}: cannot read: {exc.strerror or exc}") from exc
+    if stat.S_ISDIR(st.st_mode):
+        raise TextFileError(f"{path}: is a directory, not a file")
+    if not stat.S_ISREG(st.st_mode):
+        raise TextFileError(f"{path}: not a regular file")
+
+
 def read_bytes(path: Path, max_bytes: int, *, regular_only: bool = False) -> bytes:
     """At most ``max_bytes`` of ``path``; larger files (or devices that never end) fail.
 
     ``regular_only`` refuses devices, FIFOs and sockets outright (a dataset is a directory of
     files); otherwise they are read up to the bound (``check-config /dev/stdin`` works).
     """
+    if regular_only:
+        require_regular(path)
     try:
         with path.open("rb") as f:
             st = os.fstat(f.fileno())

@@ -59,6 +59,8 @@ def compute_metrics(poses: NDArray[np.float64], truth: NDArray[np.float64]) -> M
     """``poses``: (n, >=10) in truth-column order; ``truth``: (m, 10). Times must increase."""
     if poses.ndim != 2 or poses.shape[1] < 10 or truth.ndim != 2 or truth.shape[1] < 10:
         raise ValueError("poses and truth need the ten truth columns")
+    if poses.shape[0] == 0 or truth.shape[0] == 0:
+        raise ValueError(f"no data rows in the {'poses' if poses.shape[0] == 0 else 'truth'}")
     start = max(poses[0, T], truth[0, T])
     end = min(poses[-1, T], truth[-1, T])
     inside = (truth[:, T] >= start) & (truth[:, T] <= end)

@@ -67,10 +67,12 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         dataset = read_dataset(args.dataset, truth=False)
-        check_navigable(args.dataset, dataset)
+        notes = check_navigable(args.dataset, dataset)
     except DatasetError as exc:
         print(f"aided-ins replay: {exc}", file=sys.stderr)
         return EX_DATAERR
+    for note in notes:
+        print(f"aided-ins replay: warning: {note}", file=sys.stderr)
     try:
         config = PipelineConfig.from_meta(dataset.meta, args.mode, mcra=not args.no_mcra,
                                           free=args.free)

@@ -75,6 +75,27 @@ def _remove(name: str) -> Callable[[Path], None]:
     return lambda d: (d / name).unlink()
 
 
+def _fifo(name: str) -> Callable[[Path], None]:
+    def spoil(d: Path) -> None:  # no one writes to it: opening it would block for ever
+        (d / name).unlink()
+        os.mkfifo(d / name)
+    return spoil
+
+
+def _header_only(name: str) -> Callable[[Path], None]:
+    def spoil(d: Path) -> None:
+        p = d / name
+        p.write_text(p.read_text().split("\n")[0] + "\n")
+    return spoil
+
+
+def _every_other_row(name: str) -> Callable[[Path], None]:
+    def spoil(d: Path) -> None:
+        lines = (d / name).read_text().splitlines()
+        (d / name).write_text("\n".join(lines[:1] + lines[2::2]) + "\n")
+    return spoil
+
+
 # (id, spoil, what the message names)
 CASES: list[tuple[str, Callable[[Path], None], str]] = [
     ("meta-zero-radius", _meta("wheel_radius_m = 0.36", "wheel_radius_m = 0.0"),
@@ -111,6 +132,10 @@ CASES: list[tuple[str, Callable[[Path], None], str]] = [
     ("imu-nul-byte", _bytes("imu.csv", 5, b"\x00"), "imu.csv:5: not a number"),
     ("imu-dev-zero", _dev_zero, "imu.csv: not a regular file"),
     ("imu-missing", _remove("imu.csv"), "imu.csv: missing"),
+    ("wheels-fifo", _fifo("wheels.csv"), "wheels.csv: not a regular file"),
+    ("imu-header-only", _header_only("imu.csv"), "imu.csv: no data rows"),
+    ("imu-rate-not-meta", _every_other_row("imu.csv"),
+     "meta.toml: sensors.imu_rate_hz = 200, but imu.csv's samples come at 100 Hz"),
     ("wheels-short-line", _edit_line("wheels.csv", 4, 2, ""), "wheels.csv:4: not a number"),
 ]
 
@@ -148,7 +173,11 @@ def test_replay_exits_65_naming_file_and_line(case: str, spoil: Callable[[Path],
     (_edit_line("poses.csv", 4, 2, "nan"), "poses.csv:4: column east_m is nan"),
     (_edit_line("truth.csv", 6, 1, "x"), "truth.csv:6: not a number: 'x'"),
     (_remove("truth.csv"), "truth.csv: no such file"),
-], ids=["poses-header-byte", "poses-body-byte", "poses-nan", "truth-text", "truth-missing"])
+    (_fifo("poses.csv"), "poses.csv: not a regular file"),
+    (_header_only("truth.csv"), "no data rows in the truth"),
+    (_header_only("poses.csv"), "no data rows in the poses"),
+], ids=["poses-header-byte", "poses-body-byte", "poses-nan", "truth-text", "truth-missing",
+        "poses-fifo", "truth-header-only", "poses-header-only"])
 def test_evaluate_exits_65_naming_file_and_line(spoil: Callable[[Path], None], expected: str,
                                                 valid: Path, tmp_path: Path,
                                                 capsys: pytest.CaptureFixture[str]) -> None:
@@ -175,3 +204,12 @@ def test_a_meta_toml_written_before_wheelbase_went_still_reads(tmp_path: Path) -
     write_dataset(tmp_path, _dataset())
     _meta("[vehicle]\n", "[vehicle]\nwheelbase_m = 3.2\n")(tmp_path)
     assert read_dataset(tmp_path).meta.vehicle == DatasetMeta().vehicle
+
+
+def test_an_aiding_stream_without_rows_is_replayed_with_a_warning(
+        valid: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    d = _copy(valid, tmp_path / "run")
+    _header_only("wheels.csv")(d)
+    main(["replay", str(d), "--out", str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err
+    assert f"warning: {d}/wheels.csv: no data rows: the replay has no wheel aiding" in err, err
