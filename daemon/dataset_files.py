@@ -285,6 +285,18 @@ def read_meta(path: Path) -> DatasetMeta:
         check_meta(meta)
     except SchemaError as exc:
         raise DatasetError(f"{path}: {exc}") from exc
+    # Where the data begin and which way the truck faces have no default a dataset could
+    # mean (a missing heading read as 0° put a replay 35° off with a sigma of 0.05°); the
+    # geometry and the specs default to the nominal truck's and the datasheet's.
+    origin = raw.get("origin")
+    missing = [key for key, there in (
+        ("origin.latitude_deg", isinstance(origin, dict) and "latitude_deg" in origin),
+        ("origin.longitude_deg", isinstance(origin, dict) and "longitude_deg" in origin),
+        ("origin.height_m", isinstance(origin, dict) and "height_m" in origin),
+        ("initial_heading_deg", "initial_heading_deg" in raw)) if not there]
+    if missing:
+        raise DatasetError(f"{path}: {', '.join(missing)}: required (the pose the data begin "
+                           "at)")
     return meta
 
 

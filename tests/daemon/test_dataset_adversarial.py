@@ -116,6 +116,11 @@ CASES: list[tuple[str, Callable[[Path], None], str]] = [
     ("meta-unknown-key", _meta("[vehicle]", "[vehicle]\ncolour = 'red'"),
      "meta.toml: vehicle.colour: unknown key"),
     ("meta-missing", _remove("meta.toml"), "meta.toml: missing"),
+    ("meta-no-heading", _meta("initial_heading_deg = 0.0\n", ""),
+     "meta.toml: initial_heading_deg: required"),
+    ("meta-empty", lambda d: (d / "meta.toml").write_text(""),
+     "meta.toml: origin.latitude_deg, origin.longitude_deg, origin.height_m, "
+     "initial_heading_deg: required"),
     ("imu-cell-1e300", _edit_line("imu.csv", 50, 1, "1e300"),
      "imu.csv:50: column ax is 1e+300, beyond +-19.6 m/s^2"),
     ("imu-gyro-beyond-range", _edit_line("imu.csv", 7, 6, "2.0"),
