@@ -169,7 +169,8 @@ def read_csv(path: Path, columns: tuple[str, ...], ranges: Ranges | None = None)
     # The data lines as _lines would give them, counted in the bytes: the list of lines (a
     # string each) is only made for the slow path.
     rows = raw.count(b"\n") - (1 if raw.endswith(b"\n") else 0)
-    header = [h.strip() for h in first.rstrip("\r").split(",")]
+    # A UTF-8 byte-order mark (what some spreadsheets write first) is no part of a name.
+    header = [h.strip() for h in first.removeprefix("\ufeff").rstrip("\r").split(",")]
     missing = [c for c in columns if c not in header]
     if missing:
         raise DatasetError(f"{path}:1: missing column(s) {', '.join(missing)}")

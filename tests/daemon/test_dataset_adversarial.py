@@ -218,3 +218,10 @@ def test_an_aiding_stream_without_rows_is_replayed_with_a_warning(
     main(["replay", str(d), "--out", str(tmp_path / "out"), "--quiet"])
     err = capsys.readouterr().err
     assert f"warning: {d}/wheels.csv: no data rows: the replay has no wheel aiding" in err, err
+
+
+def test_a_byte_order_mark_before_the_header_is_no_part_of_a_name(valid: Path,
+                                                                   tmp_path: Path) -> None:
+    d = _copy(valid, tmp_path / "run")
+    (d / "imu.csv").write_bytes(b"\xef\xbb\xbf" + (d / "imu.csv").read_bytes())
+    assert np.array_equal(read_dataset(d).imu, read_dataset(valid).imu)
