@@ -537,6 +537,8 @@ class Initialiser:
         tilt_std = max(fp.accel_bias / nav.g, 1e-4)
         ekf = ErrorStateEkf(fp, tilt_std, bias_std,
                             math.sqrt(fp.init_velocity_std ** 2 + v_var) if moving else None)
+        if fp.extended:
+            _tilt_follows_accel_bias(ekf, nav, al.accel_std_mps2 / math.sqrt(al.samples))
         ez = c[2] * OMEGA_IE_RAD_S * math.cos(lat0) - c[8] * OMEGA_IE_RAD_S * math.sin(lat0)
         kvh_bias = self._kvh_sum / self._kvh_n - ez if self._kvh_n else 0.0
         if self._kvh_n and fp.extended:
@@ -641,6 +643,9 @@ class Initialiser:
         if fp.extended:
             if prior is not None and way_info == "restored-moving":
                 self._prior_bias_covariance(ekf)
+            # The levelling took the bias error for tilt as at rest; the speed fit and the
+            # window's vibration add their own.
+            _tilt_follows_accel_bias(ekf, nav, math.hypot(accel_std, f_std))
             # The start velocity and the window's displacement come from the same wheels as
             # the scale estimate: their errors are the scale's error times the speed and the
             # distance (x = estimate - truth). Independent, the first wheel update would take
@@ -790,6 +795,30 @@ class Initialiser:
         return StartState(nav, ekf, list(s.gyro_bias_rad_s), list(s.accel_bias_mps2),
                           s.kvh_bias_rad_s, s.odometer_scale, quat_euler(*q)[2], info,
                           unseen_heading_var_rad2=unseen)
+
+
+def _tilt_follows_accel_bias(ekf: ErrorStateEkf, nav: Strapdown, mean_std_mps2: float) -> None:
+    """A levelling takes the accelerometer bias for tilt: the tilt it leaves is the bias
+    error's, plus what it measured the specific force to (``mean_std_mps2``, independent: the
+    span's noise at rest; the speed fit and the vibration in motion), and the pair makes no
+    horizontal acceleration. Independent in the covariance, the first
+    velocity updates "learnt" the tilt from that pair (its sigma fell by a third within seconds
+    of driving off while the tilt stayed 0.15° off: 98 % of the time inside 3 sigma)."""
+    c = nav.dcm()
+    wn, wd = earth_rate(math.sin(nav.lat), math.cos(nav.lat))
+    ekf.model(0.0, 0.0, -nav.g, c, (wn, 0.0, wd), (wn, 0.0, wd), 0.0)
+    F = ekf.F
+    # Horizontal δv̇ = F_φ φ_NE + F_b δb = 0 at rest: φ_NE = -F_φ⁻¹ F_b δb.
+    f_tilt = F[V0:V0 + 2, A0:A0 + 2]
+    f_bias = F[V0:V0 + 2, BA0:BA0 + 3]
+    a = -np.linalg.solve(f_tilt, f_bias)
+    P = ekf.P
+    p_bb = P[BA0:BA0 + 3, BA0:BA0 + 3].copy()
+    P[A0:A0 + 2, :] = 0.0
+    P[:, A0:A0 + 2] = 0.0
+    P[A0:A0 + 2, BA0:BA0 + 3] = a @ p_bb
+    P[BA0:BA0 + 3, A0:A0 + 2] = (a @ p_bb).T
+    P[A0:A0 + 2, A0:A0 + 2] = a @ p_bb @ a.T + np.eye(2) * (mean_std_mps2 / nav.g) ** 2
 
 
 def _wrap(d: int, mod: int) -> int:
