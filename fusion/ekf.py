@@ -106,6 +106,9 @@ class FilterParams:
     # Bound of the odometer scale-factor estimate: a tyre is a few per cent off at most.
     scale_bound: float = 0.05
     max_accel: float = 6.0
+    # How fast the road's grade and bank may change under the truck (rad/s, one sigma; a 5 %
+    # grade reached in 10 s is 0.29°/s): what an IMU outage leaves of the tilt held across it.
+    road_tilt_rate: float = 0.3 * _DEG
     # What a sample beyond is no measurement: the devices' full scales and the top speed.
     gyro_range: float = 90.0 * _DEG
     accel_range: float = 19.6

@@ -158,10 +158,11 @@ class DelayedHorizon:
             return rk, rt, ax, ay, az, gx, gy, gz
         return rk, rt, fx, fy, fz, gx, gy, gz
 
-    def lookahead(self, span_s: float) -> tuple[list[float], list[tuple[float, float]]]:
+    def lookahead(self, span_s: float) -> tuple[list[float], int, list[tuple[float, float]]]:
         """What waits beyond the filter over the next ``span_s``: the raw IMU samples' mean
-        (t first, ax, ay, az, gx, gy, gz; empty if none) and the wheel samples (t, mean rate of
-        both wheels). After an outage this levels the attitude again (``NavFilter.bridge``)."""
+        (t first, ax, ay, az, gx, gy, gz; empty if none), how many they are, and the wheel
+        samples (t, mean rate of both wheels). After an outage this levels the attitude again
+        (``NavFilter.bridge``)."""
         sums = [0.0] * 7
         n = 0
         t_end = -math.inf
@@ -174,7 +175,7 @@ class DelayedHorizon:
                 sums[i] += v
             n += 1
         wheels = [(t, 0.5 * (left + right)) for t, left, right in self._wheel_q if t <= t_end]
-        return ([v / n for v in sums] if n else []), wheels
+        return ([v / n for v in sums] if n else []), n, wheels
 
     # ---- aiding -----------------------------------------------------------------------------
     def accept_yaw(self, t: float, rate: float, valid: bool) -> bool:

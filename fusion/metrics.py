@@ -91,7 +91,7 @@ def compute_metrics(poses: NDArray[np.float64], truth: NDArray[np.float64]) -> M
 
 def consistency(poses: NDArray[np.float64], truth: NDArray[np.float64]) -> dict[str, float]:
     """Fraction of the truth samples at which the true error lies inside three reported
-    standard deviations, per position, velocity and heading component (poses.csv layout)."""
+    standard deviations, per position, velocity and attitude component (poses.csv layout)."""
     start, end = max(poses[0, 0], truth[0, 0]), min(poses[-1, 0], truth[-1, 0])
     ref = truth[(truth[:, 0] >= start) & (truth[:, 0] <= end)]
     est = interpolate_to(ref[:, 0], poses)
@@ -100,9 +100,10 @@ def consistency(poses: NDArray[np.float64], truth: NDArray[np.float64]) -> dict[
                                ("vn", 4, 13), ("ve", 5, 14), ("vd", 6, 15)):
         std = np.interp(ref[:, 0], poses[:, 0], poses[:, std_col])
         out[name] = float(np.mean(np.abs(est[:, col] - ref[:, col]) <= 3.0 * std))
-    err = (est[:, 9] - ref[:, 9] + 180.0) % 360.0 - 180.0
-    std = np.interp(ref[:, 0], poses[:, 0], poses[:, 18])
-    out["heading"] = float(np.mean(np.abs(err) <= 3.0 * std))
+    for name, col, std_col in (("roll", 7, 16), ("pitch", 8, 17), ("heading", 9, 18)):
+        err = (est[:, col] - ref[:, col] + 180.0) % 360.0 - 180.0
+        std = np.interp(ref[:, 0], poses[:, 0], poses[:, std_col])
+        out[name] = float(np.mean(np.abs(err) <= 3.0 * std))
     return out
 
 

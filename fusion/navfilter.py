@@ -490,23 +490,32 @@ class NavFilter:
         r = self.config.vehicle.wheel_radius_m * (1.0 + self.scale)
         return fit_speed([t for t, _ in wheels_after], [w * r for _, w in wheels_after])
 
-    def _level_after(self, imu_after: list[float], fit: tuple[float, float, float] | None
-                     ) -> tuple[float, float, float] | None:
+    def _level_after(self, imu_after: list[float], n_after: int,
+                     wheels_after: list[tuple[float, float]],
+                     fit: tuple[float, float, float] | None) -> tuple[float, float, float] | None:
         """Roll, pitch from the mean specific force less the wheels' acceleration (``fit``, of
-        :meth:`_speed_after`) over the samples after an outage (the in-motion levelling of
-        :mod:`fusion.start`), and the tilt variance they leave; None when there are too few
-        samples to do it."""
-        if len(imu_after) < 7 or fit is None:
-            return None
+        :meth:`_speed_after`) over the ``n_after`` samples after an outage (the in-motion
+        levelling of :mod:`fusion.start`), and the tilt variance they leave; None when they
+        span less than half the start window. Without MCRA's delay the lookahead holds 50 ms:
+        a wheel speed slope over that, from tick-quantised speeds, was metres per second
+        squared off (4.7° of roll, its sigma 0.05°)."""
         nav, fp = self.nav, self.fp
+        half = 0.5 * self.config.moving_window_s
+        if (fit is None or n_after < half * fp.imu_rate_hz
+                or wheels_after[-1][0] - wheels_after[0][0] < half):
+            return None
         speed, accel, accel_std = fit
+        # The slope's sigma is no smaller than the speeds' own noise allows over the span (a
+        # fit through quantised speeds can leave no residual).
+        span = wheels_after[-1][0] - wheels_after[0][0]
+        accel_std = max(accel_std, fp.wheel_speed_std / (span * math.sqrt(len(wheels_after)
+                                                                           / 12.0)))
         _, fx, fy, fz, gx, gy, gz = imu_after
         ba, bg = self.ba, self.bg
         roll, pitch = level(fx - ba[0], fy - ba[1], fz - ba[2], gx - bg[0], gy - bg[1],
                             gz - bg[2], speed, accel, lever_m(self.config.vehicle))
-        n = max(1.0, self.config.moving_window_s * fp.imu_rate_hz)
         return roll, pitch, (fp.accel_bias ** 2 + accel_std ** 2
-                             + fp.accel_vibration ** 2 * fp.imu_rate_hz / n) / nav.g ** 2
+                             + fp.accel_vibration ** 2 * fp.imu_rate_hz / n_after) / nav.g ** 2
 
     def _velocity_from_wheels(self, t: float, speed_mps: float | None = None,
                               speed_var: float = 0.0) -> None:
@@ -544,11 +553,13 @@ class NavFilter:
 
     # ---- an IMU outage ----------------------------------------------------------------------
     def bridge(self, t_end: float, events: list[tuple[int, float, float, float]],
-               imu_after: list[float], wheels_after: list[tuple[float, float]]) -> None:
+               imu_after: list[float], n_after: int, wheels_after: list[tuple[float, float]]
+               ) -> None:
         """Carry the state over an IMU outage from ``tj`` to ``t_end`` by dead reckoning with
         the aiding samples of the outage (``events``: the horizon's, in time order), level the
         attitude again from what follows it (``imu_after``: the mean raw IMU sample, t first,
-        and ``wheels_after``: the wheel samples, as the horizon's lookahead gives them), and
+        of ``n_after`` samples, and ``wheels_after``: the wheel samples, as the horizon's
+        lookahead gives them), and
         grow the covariance by what that cannot know. Counted as a reset."""
         nav, ekf, fp = self.nav, self.ekf, self.fp
         gap = t_end - self.tj
@@ -558,7 +569,7 @@ class NavFilter:
         # bank changed under the truck meanwhile); the dead reckoning then takes the pitch
         # from the one before to the one after.
         fit_after = self._speed_after(wheels_after)
-        levelled = self._level_after(imu_after, fit_after)
+        levelled = self._level_after(imu_after, n_after, wheels_after, fit_after)
         dr = DeadReckoning(self.tj, yaw, pitch,
                            None if levelled is None else (t_end, levelled[1]))
         dr.seed(math.sqrt(nav.vn * nav.vn + nav.ve * nav.ve + nav.vd * nav.vd), self.wb[2])
@@ -631,7 +642,7 @@ class NavFilter:
         # by half its change.
         wx, wy, _ = self.wb
         tilt_var = (levelled[2] if levelled is not None else
-                    (math.hypot(wx, wy) * gap) ** 2
+                    (math.hypot(wx, wy) * gap) ** 2 + (fp.road_tilt_rate * gap) ** 2
                     + (fp.accel_bias ** 2 + fp.accel_vibration ** 2 * fp.imu_rate_hz)
                     / nav.g ** 2)
         path_var = tilt_var + (0.0 if levelled is None else

@@ -110,7 +110,8 @@ class Pipeline:
         c = self.config
         return OutputPredictor(self.frame, self.horizon.delay, c.reorder_window_s, c.imu_rate_hz,
                                self._horizon_s, c.predictor_var_gain, c.std_every_s,
-                               c.filter.accel_bias, c.max_gap_s, c.filter.max_accel)
+                               c.filter.accel_bias, c.max_gap_s, c.filter.max_accel,
+                               c.filter.road_tilt_rate)
 
     # ------------------------------------------------------------------ public streaming API
     @property
@@ -392,8 +393,8 @@ class Pipeline:
                 events = []
                 while h.has_aiding(t_end):
                     events.append(h.pop_aiding(t_end))
-                imu_after, wheels_after = h.lookahead(self.config.moving_window_s)
-                f.bridge(t_end, [] if free else events, imu_after, wheels_after)
+                imu_after, n_after, wheels_after = h.lookahead(self.config.moving_window_s)
+                f.bridge(t_end, [] if free else events, imu_after, n_after, wheels_after)
             f.step(rk, rt, fx, fy, fz, rgx, rgy, rgz)
             h.filter_t = rt
             if not free:

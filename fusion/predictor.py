@@ -157,7 +157,7 @@ class OutputPredictor:
     def __init__(self, frame: LocalFrame, delay_samples: int, reorder_window_s: float,
                  imu_rate_hz: float, horizon_s: float, predictor_var_gain: float,
                  std_every_s: float, accel_bias_std: float, max_gap_s: float,
-                 max_accel_mps2: float) -> None:
+                 max_accel_mps2: float, road_tilt_rate_rad_s: float) -> None:
         self.frame = frame
         self.horizon_s = horizon_s
         self.var_gain = predictor_var_gain
@@ -192,6 +192,13 @@ class OutputPredictor:
         self._gap_k = -1
         self._gap_s = 0.0
         self._gap_end_t = 0.0
+        # The tilt's variance over the outage (rad²): the roll and pitch rates either side of
+        # it and the road's (FilterParams.road_tilt_rate) over its length, and what a
+        # levelling in motion leaves (the accelerometer bias over gravity), as the filter's
+        # bridge has it when it cannot level.
+        self._gap_tilt_var = 0.0
+        self._gap_tilt_floor_var = (accel_bias_std / 9.8) ** 2
+        self._road_tilt_rate = road_tilt_rate_rad_s
         self._base_j = -1
         self.blind = False
         # What track() found for the sample publish() turns into a pose.
@@ -205,8 +212,16 @@ class OutputPredictor:
     def predict(self, k: int, t: float, dt: float, ax: float, ay: float, az: float,
                 gx: float, gy: float, gz: float, bg: list[float], ba: list[float]) -> None:
         """Integrate raw sample ``k`` into the pre-integrals."""
+        tilt_dt = dt
         if dt > self._max_gap_s:
+            # The roll and pitch rates of one sample are no guide to the road's grade and bank
+            # over an outage (0.04 rad/s into a bend over 3 s: 7° of roll): the tilt is held
+            # across it, uncertain by what the rates either side allow (publish).
+            tilt_dt = 1.0 / self._imu_rate_hz
+            wxy = math.hypot(self._wx, self._wy) + math.hypot(gx - bg[0], gy - bg[1])
             self._gap_k, self._gap_s, self._gap_end_t = k, dt, t
+            self._gap_tilt_var = ((wxy * dt) ** 2 + (self._road_tilt_rate * dt) ** 2
+                                  + self._gap_tilt_floor_var)
         base = self._base
         ring, size = self._ring, self.size
         p = ring[(k - 1) % size]  # the sample before: the predictor runs on every sample
@@ -214,8 +229,8 @@ class OutputPredictor:
         c00, c01, c02, c10, c11, c12, c20, c21, c22 = quat_to_dcm(qw, qx, qy, qz)
         # Earth rate is fixed in the pre-integration frame; seen from the body it turns.
         ex, ey, ez = base.ex, base.ey, base.ez
-        tx = (gx - bg[0] - (c00 * ex + c10 * ey + c20 * ez)) * dt
-        ty = (gy - bg[1] - (c01 * ex + c11 * ey + c21 * ez)) * dt
+        tx = (gx - bg[0] - (c00 * ex + c10 * ey + c20 * ez)) * tilt_dt
+        ty = (gy - bg[1] - (c01 * ex + c11 * ey + c21 * ez)) * tilt_dt
         tz = (gz - bg[2] - (c02 * ex + c12 * ey + c22 * ez)) * dt
         bx, by, bz = sculling_dv(tx, ty, tz, (ax - ba[0]) * dt, (ay - ba[1]) * dt,
                                  (az - ba[2]) * dt)
@@ -372,8 +387,11 @@ class OutputPredictor:
             s2, s5 = math.sqrt(s[2] * s[2] + xp2), math.sqrt(s[5] * s[5] + xv2)
             speed = max(math.sqrt(ovn * ovn + ove * ove), 1.0)
             s8 = math.sqrt(s[8] * s[8] + min(math.pi, a / speed * gap) ** 2)
+            s6 = math.sqrt(s[6] * s[6] + self._gap_tilt_var)
+            s7 = math.sqrt(s[7] * s[7] + self._gap_tilt_var)
         else:
             s2, s5, s8 = s[2], s[5], s[8]
+            s6, s7 = s[6], s[7]
         lat, lon, height = b.lat + dn / b.rmh, b.lon + de / b.rnh_cos, b.h - dd
         un = self._unseen
         if un.var_rad2 > 0.0:
@@ -390,7 +408,7 @@ class OutputPredictor:
         new.roll_rad, new.pitch_rad, new.yaw_rad = roll, pitch, yaw
         new.std_north_m, new.std_east_m, new.std_down_m = s0, s1, s2
         new.std_vn, new.std_ve, new.std_vd = s3, s4, s5
-        new.std_roll_rad, new.std_pitch_rad, new.std_yaw_rad = s[6], s[7], s8
+        new.std_roll_rad, new.std_pitch_rad, new.std_yaw_rad = s6, s7, s8
         new.qw, new.qx, new.qy, new.qz = qw, qx, qy, qz
         new.latitude_rad, new.longitude_rad = lat, lon
         new.height_m = height

@@ -11,7 +11,7 @@ Three tables, each over seeds 0..N-1:
 
 For the last two: mean, final and largest horizontal error, the fraction of time the true
 error lies inside three published sigma (the worst component of position N/E/D, velocity,
-heading), the resets and the share of source tests rejected.
+attitude), the resets and the share of source tests rejected.
 """
 
 from __future__ import annotations

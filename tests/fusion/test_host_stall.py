@@ -151,3 +151,25 @@ def test_an_imu_outage_in_a_curve_moves_the_imu_with_the_turned_lever(seed: int,
     assert float(np.max(np.hypot(added[:, 0], added[:, 1]))) < 0.2
     inside = consistency(poses, truth)
     assert min(inside.values()) >= 0.99, inside
+
+
+@pytest.mark.parametrize(("seed", "start_s", "mcra"), [(3, 88.0, True), (3, 120.0, False)])
+def test_an_imu_outage_into_a_bend_leaves_roll_and_pitch_inside_their_sigma(
+        seed: int, start_s: float, mcra: bool) -> None:
+    """The IMU alone silent for 3 s as the truck rolls into a bend (its rows cut from the
+    dataset, as an outside reviewer did). The prediction carried the first sample's roll and
+    pitch rates over the whole outage: 7° of roll with a sigma of 0.04° for the 3.5 s until
+    the filter crossed it. Without MCRA's delay the filter levelled from the 50 ms the
+    lookahead held: a tick-quantised speed slope over that put 4.7° into the roll with a sigma
+    of 0.05°, and the run ended 181 m off."""
+    ds = simulate("ntu-loop", seed).dataset
+    ds = dataclasses.replace(ds, imu=_without(ds.imu, start_s, start_s + 3.0))
+    poses, pipe = replay(ds, PipelineConfig.from_meta(ds.meta, "extended", mcra=mcra))
+    assert pipe.counters.gaps_bridged == 1
+    truth = ds.truth
+    assert truth is not None
+    inside = consistency(poses, truth)
+    assert min(inside.values()) >= 0.99, inside
+    final = poses[-1]
+    k = int(np.argmin(np.abs(truth[:, 0] - final[0])))
+    assert np.hypot(final[1] - truth[k, 1], final[2] - truth[k, 2]) < 2.0
