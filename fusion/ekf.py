@@ -91,6 +91,7 @@ class FilterParams:
     # One wheel sample's rear-axle speed: the encoders' tick quantisation at the sample rate.
     wheel_speed_std: float = 0.0226
     wheel_scale_std: float = 0.005
+    wheel_lr_std: float = 0.001  # the left and right tyres' radius difference (relative)
     nhc_lateral_std: float = 0.05
     nhc_vertical_std: float = 0.3
     # Standing still: what speed hides between two ticks of an update window, and the gyro's
@@ -157,6 +158,7 @@ class FilterParams:
             wheel_rate_hz=specs.wheel_rate_hz,
             wheel_speed_std=speed_quantum / math.sqrt(12.0) / math.sqrt(2.0),
             wheel_scale_std=specs.wheel_radius_rel_std,
+            wheel_lr_std=specs.wheel_radius_lr_rel_std,
             nhc_lateral_std=geo.nhc_lateral_std_mps,
             nhc_vertical_std=geo.nhc_vertical_std_mps,
             # An update window (0.1 s) without a tick: under one tick over its length.

@@ -39,6 +39,7 @@ from fusion.mcra import Mcra
 from fusion.measurements import Estimate, ImuSample, NavState, WheelSample, YawGyroSample
 from fusion.navfilter import NavFilter
 from fusion.navstate import Prior, SavedState
+from fusion.odometry import yaw_rate
 from fusion.pipeline_config import PipelineConfig
 from fusion.pose import Pose
 from fusion.predictor import OutputPredictor
@@ -51,6 +52,9 @@ _DEG = math.pi / 180.0
 # A heading no aid sees beyond this (one sigma) leaves the pose degraded until a set_pose:
 # 1° turns the track by 1.7 % of the distance driven, more than the filter's own error grows.
 UNSEEN_HEADING_DEGRADED_RAD = 1.0 * _DEG
+# What the wheels' yaw rate may differ from the gyro's beyond their quantisation and tyres
+# (rad/s): slip in a bend, and the time between the two samples.
+WHEEL_YAW_SLACK_RAD_S = 0.1
 # A horizontal position known no better than this (m, one sigma) is not known: the pose is
 # degraded until a set_pose position (an in-motion start away from the start pose).
 UNKNOWN_POSITION_DEGRADED_M = 1000.0
@@ -105,6 +109,7 @@ class Pipeline:
         geo = config.vehicle
         self._tick_speed = (2.0 * math.pi * geo.wheel_radius_m / geo.ticks_per_rev
                             * config.filter.wheel_rate_hz)
+        self._gz = math.nan  # the newest IMU sample's z rate (rad/s; NaN before the first)
 
     def _new_predictor(self) -> OutputPredictor:
         c = self.config
@@ -336,6 +341,17 @@ class Pipeline:
                 return
         self._wheel_jumps = 0
         self._last_wheel = (t, left, right)
+        # The wheels turn the truck at their speed difference over the track: a sample that
+        # turns it otherwise than the IMU's gyro says, by more than one tick a wheel, the
+        # tyres' radius difference (three sigma) and 0.1 rad/s of slip allow, does not
+        # measure its motion (a stuck encoder at 7.5 m/s turns it by 4.7 rad/s: a replay took
+        # one for 20 s and ended 84 m off inside a sigma of 0.6 m; one wheel 10 % low, 9 m).
+        track = self.config.vehicle.rear_track_m
+        allowed = ((2.0 * self._tick_speed + 3.0 * fp.wheel_lr_std * r
+                    * (abs(left) + abs(right))) / track + WHEEL_YAW_SLACK_RAD_S)
+        if abs(yaw_rate(left, right, r, track) - self._gz) > allowed:  # False while NaN
+            self.counters.wheels_implausible += 1
+            return
         if self.filter is None:
             self.initialiser.wheels(t, left, right, left_ticks, right_ticks, modulus)
             return
@@ -365,6 +381,7 @@ class Pipeline:
         if self._k >= 0 and dt > self.config.max_gap_s:
             c.imu_gaps += 1
         self._last_t = t
+        self._gz = gz
         self._k += 1
         k = self._k
         f = self.filter

@@ -425,3 +425,26 @@ def test_a_state_that_stops_being_a_number_is_counted_with_its_time(short: Datas
             spoiled_t = r[0]
     assert pipe.counters.nonfinite_estimates >= 1
     assert spoiled_t <= pipe.nonfinite_t < spoiled_t + 0.1
+
+
+@pytest.mark.parametrize("left_gain", [0.0, 0.9])
+def test_a_wheel_that_disagrees_with_the_gyro_is_no_measurement(left_gain: float) -> None:
+    """The left encoder stuck at zero (or 10 % low) for 20 s at 7.5 m/s, changed in the
+    dataset as an outside reviewer did: the wheels' speed difference turns the truck by 4.7
+    (0.47) rad/s while the gyros say it drives straight. Taken as velocity, the run ended
+    84 m (9 m) off inside a sigma of 0.6 m (0.8 m), still navigating."""
+    from fusion.metrics import consistency
+
+    ds = simulate("ntu-loop", 3).dataset
+    wheels = ds.wheels.copy()
+    during = (wheels[:, 0] >= 150.0) & (wheels[:, 0] < 170.0)
+    wheels[during, 1] *= left_gain
+    poses, pipe = replay(dataclasses.replace(ds, wheels=wheels),
+                         PipelineConfig.from_meta(ds.meta, "extended"))
+    assert pipe.counters.wheels_implausible >= 0.95 * during.sum()
+    truth = ds.truth
+    assert truth is not None
+    inside = consistency(poses, truth)
+    assert min(inside.values()) >= 0.99, inside
+    metrics = compute_metrics(poses, truth)
+    assert metrics.final_horizontal_m < 1.0
