@@ -801,9 +801,9 @@ def _tilt_follows_accel_bias(ekf: ErrorStateEkf, nav: Strapdown, mean_std_mps2: 
     """A levelling takes the accelerometer bias for tilt: the tilt it leaves is the bias
     error's, plus what it measured the specific force to (``mean_std_mps2``, independent: the
     span's noise at rest; the speed fit and the vibration in motion), and the pair makes no
-    horizontal acceleration. Independent in the covariance, the first
-    velocity updates "learnt" the tilt from that pair (its sigma fell by a third within seconds
-    of driving off while the tilt stayed 0.15° off: 98 % of the time inside 3 sigma)."""
+    horizontal acceleration. Independent in the covariance, the first velocity updates
+    "learnt" the tilt from that pair (its sigma fell by a third within seconds of driving off
+    while the tilt stayed 0.15° off: 98 % of the time inside 3 sigma)."""
     c = nav.dcm()
     wn, wd = earth_rate(math.sin(nav.lat), math.cos(nav.lat))
     ekf.model(0.0, 0.0, -nav.g, c, (wn, 0.0, wd), (wn, 0.0, wd), 0.0)
