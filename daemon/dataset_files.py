@@ -231,6 +231,20 @@ def read_poses(path: Path) -> FloatArray:
     return read_csv(path, POSES_COLUMNS if "std_north_m" in header else TRUTH_COLUMNS)
 
 
+STATES_COLUMNS = ("t", "state", "reason")
+
+
+def write_states(path: Path, states: list[tuple[float, str, str]]) -> None:
+    """``states.csv`` of a replay: each change of the poses' state (and degraded reason) with
+    the time of the first pose in it."""
+    import csv
+
+    with path.open("w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(STATES_COLUMNS)
+        w.writerows((repr(t), state, reason) for t, state, reason in states)
+
+
 def write_csv(path: Path, columns: tuple[str, ...], data: FloatArray) -> None:
     """Write each float in the fewest digits that read back as the same float (Arrow's
     shortest round-trip formatting: ``0.005``, not ``0.0050000000000000001``), about three

@@ -7,9 +7,13 @@ import gc
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from daemon.cli_types import add_mode, number
 from daemon.exit_codes import EX_CANTCREAT, EX_DATAERR, EX_USAGE
+
+if TYPE_CHECKING:
+    from fusion.dataset import FloatArray
 
 NAME = "replay"
 HELP = "replay a dataset directory through the fusion pipeline and write OUT/poses.csv"
@@ -39,6 +43,20 @@ _FILTER_OPTIONS = (("mode", "--mode"), ("no_mcra", "--no-mcra"), ("free", "--fre
                    ("pose_rate_hz", "--pose-rate-hz"))
 
 
+def state_summary(states: list[tuple[float, str, str]], poses: FloatArray) -> str:
+    """The share of the published time in each state, from the state changes."""
+    if not states or poses.shape[0] < 2:
+        return "states: none"
+    end = float(poses[-1, 0])
+    total = end - states[0][0]
+    spent: dict[str, float] = {}
+    for (t, state, _), nxt in zip(states, [*(s[0] for s in states[1:]), end], strict=True):
+        spent[state] = spent.get(state, 0.0) + nxt - t
+    shares = ", ".join(f"{state} {100.0 * d / total:.1f} %" for state, d in spent.items()
+                       if total > 0.0)
+    return f"states: {shares} (changes in states.csv)"
+
+
 def _changed_filter_options(args: argparse.Namespace) -> list[str]:
     parser = argparse.ArgumentParser(add_help=False)
     add_arguments(parser)  # the defaults, from where they are defined
@@ -59,7 +77,13 @@ def run(args: argparse.Namespace) -> int:
                   f"({args.dataset})", file=sys.stderr)
             return EX_USAGE
         return run_replay_command([args.dataset], args.out, args.quiet)
-    from daemon.dataset_files import DatasetError, check_navigable, read_dataset, write_csv
+    from daemon.dataset_files import (
+        DatasetError,
+        check_navigable,
+        read_dataset,
+        write_csv,
+        write_states,
+    )
     from daemon.progress import Progress
     from fusion.dataset import POSES_COLUMNS
     from fusion.pipeline import PipelineConfig
@@ -85,8 +109,9 @@ def run(args: argparse.Namespace) -> int:
     # What start-up and reading made lives to the end: frozen, the collector's full passes
     # (a few during a replay, set off by the pipeline's short-lived objects) skip it.
     gc.freeze()
+    states: list[tuple[float, str, str]] = []
     try:
-        poses, pipe = replay(dataset, config, progress.update)
+        poses, pipe = replay(dataset, config, progress.update, states)
     except ValueError as exc:
         print(f"aided-ins replay: {args.dataset}: {exc}", file=sys.stderr)
         return EX_DATAERR
@@ -104,12 +129,13 @@ def run(args: argparse.Namespace) -> int:
             json.dumps(pipe.counters.as_dict(), indent=1) + "\n", encoding="utf-8")
         (args.out / "status.json").write_text(
             json.dumps(pipe.status(), indent=1, default=str) + "\n", encoding="utf-8")
+        write_states(args.out / "states.csv", states)
     except OSError as exc:
         print(f"aided-ins replay: cannot write {args.out}: {exc}", file=sys.stderr)
         return EX_CANTCREAT
     info = pipe.start_info
     print(f"navigation started at t={info.t:.2f} s: {info.words()}")
-    print(f"{args.out / 'poses.csv'}: {poses.shape[0]} poses")
+    print(f"{args.out / 'poses.csv'}: {poses.shape[0]} poses; {state_summary(states, poses)}")
     if nonfinite:
         # The poses are written (the gap shows where), but the run is no result.
         print(f"aided-ins replay: {args.dataset / 'imu.csv'}: the navigation state stopped "

@@ -157,3 +157,23 @@ def test_a_state_that_stops_being_a_number_fails_the_replay_naming_the_time(
     err = capsys.readouterr().err
     assert "imu.csv" in err and "t=81.250 s" in err, err
     assert (tmp_path / "o" / "poses.csv").exists()  # written all the same: nothing is lost
+
+
+def test_the_replay_writes_each_change_of_state_with_its_reason(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A tuner sees when the poses were degraded, and why, without cutting the dataset."""
+    import dataclasses
+
+    run = simulate("ntu-loop", seed=3).dataset
+    gap = (run.imu[:, 0] > 88.0) & (run.imu[:, 0] < 91.0)  # the IMU silent for 3 s
+    write_dataset(tmp_path / "gap", dataclasses.replace(run, imu=run.imu[~gap]))
+    assert main(["replay", str(tmp_path / "gap"), "--out", str(tmp_path / "out"),
+                 "--mode", "extended", "--quiet"]) == 0
+    assert "states: navigating 98." in capsys.readouterr().out
+    lines = (tmp_path / "out" / "states.csv").read_text().splitlines()
+    assert lines[0] == "t,state,reason" and lines[1].endswith(",navigating,")
+    changes = [line.split(",") for line in lines[1:]]
+    outage = [c for c in changes if c[1:] == ["degraded", "imu outage"]]
+    assert len(outage) == 1 and 90.9 < float(outage[0][0]) < 91.1, changes
+    assert changes[-1][1:] == ["navigating", ""]
+    assert np.all(np.diff([float(c[0]) for c in changes]) > 0)
