@@ -478,12 +478,11 @@ class Pipeline:
             # Degraded while no velocity aiding was fused for a while, while the prediction
             # spans an IMU outage, while the position or the heading is unknown; navigating
             # again once all are over.
-            P = f.ekf.P
             if self.predictor.blind:
                 self.degraded_reason = DEGRADED_IMU_OUTAGE
             elif f.tj - f.last_aid_t > self.config.degraded_after_s:
                 self.degraded_reason = DEGRADED_NOT_FUSED
-            elif P[P0, P0] + P[P0 + 1, P0 + 1] > UNKNOWN_POSITION_DEGRADED_M ** 2:
+            elif self.predictor.horizontal_var > UNKNOWN_POSITION_DEGRADED_M ** 2:
                 self.degraded_reason = DEGRADED_POSITION_UNKNOWN
             elif f.unseen.var_rad2 > UNSEEN_HEADING_DEGRADED_RAD ** 2:
                 self.degraded_reason = DEGRADED_HEADING_UNSEEN

@@ -175,6 +175,9 @@ class OutputPredictor:
         # vD, yaw): the published pose's error is that difference plus the filter's own error.
         self._pred_var = [0.0] * 7
         self._std: tuple[float, ...] = (0.0,) * 9
+        # North plus east variance of those (m²): the pipeline's "position unknown" test, a
+        # float per pose instead of two reads of the covariance array.
+        self.horizontal_var = 0.0
         self._amb = accel_bias_std  # horizontal accelerometer-bias sigma (m/s²)
         self._std_t = -math.inf
         self._std_dirty = True
@@ -293,6 +296,7 @@ class OutputPredictor:
             _, pitch, yaw_now = nav.euler()
             self._std = published_sigmas(filt.ekf.horizon(self.horizon_s), pitch, yaw_now,
                                          self._pred_var)
+            self.horizontal_var = self._std[0] * self._std[0] + self._std[1] * self._std[1]
             fp = filt.config.filter
             P = filt.ekf.P
             if filt.extended:

@@ -34,8 +34,10 @@ def replay(dataset: Dataset, config: PipelineConfig,
     given, gets each change of the poses' state and degraded reason: (time of the first pose
     in it, state, reason)."""
     pipe = Pipeline(config)
-    last_state = ""
-    last_reason = ""
+    # The last change's state and reason: enum members and the pipeline's constant strings,
+    # compared by identity (a pose costs a pointer comparison, not a string comparison).
+    last_state: object = None
+    last_reason: object = None
     imu, yg, wh = dataset.imu, dataset.yaw_gyro, dataset.wheels
     # Aiding events merged by time (KVH before wheels at equal times), then, for each IMU
     # sample, the aiding events up to its time.
@@ -75,10 +77,10 @@ def replay(dataset: Dataset, config: PipelineConfig,
             break
         p = pipe.imu(it[i], iax[i], iay[i], iaz[i], igx[i], igy[i], igz[i])
         if p is not None:
-            if states is not None and (pipe.state != last_state
-                                       or pipe.degraded_reason != last_reason):
-                last_state, last_reason = str(pipe.state), pipe.degraded_reason
-                states.append((p.t, last_state, last_reason))
+            if states is not None and (pipe.state is not last_state
+                                       or pipe.degraded_reason is not last_reason):
+                last_state, last_reason = pipe.state, pipe.degraded_reason
+                states.append((p.t, str(pipe.state), pipe.degraded_reason))
             out.frombytes(pack(p.t, p.north_m, p.east_m, p.down_m, p.vn, p.ve, p.vd,
                                p.roll_rad / _DEG, p.pitch_rad / _DEG, p.yaw_rad / _DEG,
                                p.std_north_m, p.std_east_m, p.std_down_m, p.std_vn, p.std_ve,
