@@ -349,7 +349,10 @@ class Pipeline:
         track = self.config.vehicle.rear_track_m
         allowed = ((2.0 * self._tick_speed + 3.0 * fp.wheel_lr_std * r
                     * (abs(left) + abs(right))) / track + WHEEL_YAW_SLACK_RAD_S)
-        if abs(yaw_rate(left, right, r, track) - self._gz) > allowed:  # False while NaN
+        # Only against a fresh gyro sample: over an IMU outage the last one says nothing of a
+        # bend the truck entered since (while the outage is bridged on these very samples).
+        if (t - self._last_t <= self.config.max_gap_s
+                and abs(yaw_rate(left, right, r, track) - self._gz) > allowed):  # NaN: False
             self.counters.wheels_implausible += 1
             return
         if self.filter is None:
