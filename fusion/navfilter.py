@@ -576,9 +576,15 @@ class NavFilter:
         r = self.config.vehicle.wheel_radius_m
         kvh_seen = False
         speed = None
+        # The KVH turns the truck about its own axis: the yaw rate it gives depends on the
+        # roll and pitch, which go from the ones before the outage to the levelled ones after.
+        roll1, pitch1 = (roll0, pitch) if levelled is None else (levelled[0], levelled[1])
+        kvh_heading0 = self.kvh.heading_at(self.tj)
         for kind, t, a, b in events:
             if kind == YAW_GYRO:
-                self.kvh.add(t, a, nav, 0.0)
+                u = min(max((t - self.tj) / gap, 0.0), 1.0) if gap > 0.0 else 1.0
+                self.kvh.add_steady(t, a, nav, roll0 + (roll1 - roll0) * u,
+                                    pitch + (pitch1 - pitch) * u)
                 self._kvh_good_t = t
                 dr.yaw_rate(t, self.kvh.rate)
                 kvh_seen = True
@@ -603,7 +609,12 @@ class NavFilter:
             dr.yaw_rate(t_end, imu_after[6] - self.bg[2])
         dr.until(t_end)
         c0 = quat_to_dcm(nav.qw, nav.qx, nav.qy, nav.qz)
-        self._turn(dr.turned_rad)
+        # The KVH's own integral turns the truck over the outage when it saw all of it: the
+        # dead reckoning, which splits its intervals at the wheel samples too, carries each
+        # yaw rate half a KVH interval on (0.09° short at the end of a bend entry).
+        turned = (self.kvh.heading_at(t_end) - kvh_heading0
+                  if kvh_seen and dr.rate_holes.length_sum == 0.0 else dr.turned_rad)
+        self._turn(turned)
         if levelled is not None:
             yaw_now = nav.euler()[2]
             nav.qw, nav.qx, nav.qy, nav.qz = euler_quat(levelled[0], levelled[1], yaw_now)
@@ -620,6 +631,11 @@ class NavFilter:
         heading_var_before = self._heading_var()
         heading_var = heading_var_before + (fp.kvh_arw ** 2 * gap + (fp.kvh_bias * gap) ** 2
                                              if rate_known else (fp.max_accel * gap) ** 2)
+        if kvh_seen:
+            # The roll's path between its two ends is not known: ψ̇ = ω_z / cos φ is off by
+            # ψ̇ tan φ δφ, over the turn (δφ: half the roll's change, and the tilt's sigma).
+            d_roll = 0.5 * abs(roll1 - roll0) + math.sqrt(max(float(ekf.P[A0, A0]), 0.0))
+            heading_var += (turned * math.tan(max(abs(roll0), abs(roll1))) * d_roll) ** 2
         # Holes in the aiding streams (a stalled host or link): what the speed may have done
         # inside them at the vehicle's acceleration bound, the yaw rate as a random walk.
         rh, sh = dr.rate_holes, dr.speed_holes
@@ -674,6 +690,14 @@ class NavFilter:
             P[:, A0 + 2] = -ek
             P[A0 + 2, A0 + 2] = max(filter_heading_var, float(ek[EK]))
             P.flat[:: ekf.n + 1] += ekf.Q * gap
+        # The body rates now are the ones after the outage (the wheels' velocity of the IMU
+        # turns with them: in a bend, ω_z · 1.2 m sideways; the rates from before a bend
+        # entry left 0.36 m/s out, which the first updates put into the roll, 0.75° off).
+        if len(imu_after) == 7:
+            bg = self.bg
+            self.wb = (imu_after[4] - bg[0], imu_after[5] - bg[1], imu_after[6] - bg[2])
+        elif kvh_seen:
+            self.wb = (0.0, 0.0, self.kvh.rate)
         # The velocity from the last wheel speeds; as far as the truck can accelerate since
         # the last of them (the whole outage without wheels, the end of a hole).
         if speed is not None:

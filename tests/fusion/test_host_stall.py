@@ -153,19 +153,25 @@ def test_an_imu_outage_in_a_curve_moves_the_imu_with_the_turned_lever(seed: int,
     assert min(inside.values()) >= 0.99, inside
 
 
-@pytest.mark.parametrize(("seed", "start_s", "mcra"), [(3, 88.0, True), (3, 120.0, False)])
-def test_an_imu_outage_into_a_bend_leaves_roll_and_pitch_inside_their_sigma(
+@pytest.mark.parametrize(("seed", "start_s", "mcra"),
+                         [(3, 88.0, True), (3, 120.0, False), (0, 140.5, True)])
+def test_an_imu_outage_into_a_bend_leaves_the_attitude_inside_its_sigma(
         seed: int, start_s: float, mcra: bool) -> None:
     """The IMU alone silent for 3 s as the truck rolls into a bend (its rows cut from the
     dataset, as an outside reviewer did). The prediction carried the first sample's roll and
     pitch rates over the whole outage: 7° of roll with a sigma of 0.04° for the 3.5 s until
     the filter crossed it. Without MCRA's delay the filter levelled from the 50 ms the
     lookahead held: a tick-quantised speed slope over that put 4.7° into the roll with a sigma
-    of 0.05°, and the run ended 181 m off."""
+    of 0.05°, and the run ended 181 m off. Into the banked bend at 140 s the bridge's heading
+    came out 0.19° short, three sigma, for the rest of the run (heading 36 % inside 3 sigma):
+    the KVH's rate was taken for the yaw rate with no body y rate at 4° of bank, and the dead
+    reckoning carried each rate half a sample on."""
     ds = simulate("ntu-loop", seed).dataset
     ds = dataclasses.replace(ds, imu=_without(ds.imu, start_s, start_s + 3.0))
     poses, pipe = replay(ds, PipelineConfig.from_meta(ds.meta, "extended", mcra=mcra))
     assert pipe.counters.gaps_bridged == 1
+    # The wheels are whole: none may fail the check against a gyro rate from before the bend.
+    assert pipe.counters.wheels_implausible == 0
     truth = ds.truth
     assert truth is not None
     inside = consistency(poses, truth)
