@@ -43,21 +43,21 @@ from fusion.odometry import yaw_rate
 from fusion.pipeline_config import PipelineConfig
 from fusion.pose import Pose
 from fusion.predictor import OutputPredictor
-from fusion.start import AlignmentResult, Initialiser, StartInfo
+from fusion.start import (
+    UNKNOWN_POSITION_DEGRADED_M,
+    UNSEEN_HEADING_DEGRADED_RAD,
+    AlignmentResult,
+    Initialiser,
+    StartInfo,
+)
 from fusion.strapdown import Strapdown
 
 log = logging.getLogger(__name__)
 
 _DEG = math.pi / 180.0
-# A heading no aid sees beyond this (one sigma) leaves the pose degraded until a set_pose:
-# 1° turns the track by 1.7 % of the distance driven, more than the filter's own error grows.
-UNSEEN_HEADING_DEGRADED_RAD = 1.0 * _DEG
 # What the wheels' yaw rate may differ from the gyro's beyond their quantisation and tyres
 # (rad/s): slip in a bend, and the time between the two samples.
 WHEEL_YAW_SLACK_RAD_S = 0.1
-# A horizontal position known no better than this (m, one sigma) is not known: the pose is
-# degraded until a set_pose position (an in-motion start away from the start pose).
-UNKNOWN_POSITION_DEGRADED_M = 1000.0
 # Why a pose is degraded (``Pipeline.degraded_reason``), each its own words: the daemon names
 # the problem in its status by them.
 DEGRADED_IMU_OUTAGE = "imu outage"

@@ -67,6 +67,12 @@ _DEG = math.pi / 180.0
 UNKNOWN_HORIZONTAL_STD_M = 10_000.0
 UNKNOWN_VERTICAL_STD_M = 100.0
 UNKNOWN_HEADING_VAR_RAD2 = math.pi ** 2 / 3.0
+# A horizontal position known no better than this (m, one sigma) is not known: the pose is
+# degraded until a set_pose position (fusion.pipeline), and a start says so.
+UNKNOWN_POSITION_DEGRADED_M = 1000.0
+# A heading no aid sees beyond this (one sigma) leaves the pose degraded until a set_pose:
+# 1° turns the track by 1.7 % of the distance driven, more than the filter's own error grows.
+UNSEEN_HEADING_DEGRADED_RAD = 1.0 * _DEG
 _BLOCK_S = 0.2  # the rest detector's block
 _BLOCKS = 5  # blocks it looks at (1 s)
 
@@ -665,18 +671,18 @@ class Initialiser:
         # Away from the start pose (it is where the truck parks) with nothing restored: the
         # truck is somewhere, facing some way; the rest of the state is as good as ever.
         away = way_info == "in-motion" and not cfg.start_pose_in_motion
-        position_known = not away or self.position_from_set_pose
-        heading_known = not away or source == "set_pose"
-        if not position_known:
+        if away and not self.position_from_set_pose:
             for i, std in enumerate((UNKNOWN_HORIZONTAL_STD_M, UNKNOWN_HORIZONTAL_STD_M,
                                      UNKNOWN_VERTICAL_STD_M)):
                 ekf.decouple(P0 + i, std ** 2)
-        info = StartInfo(way_info, source, span_s=t - m.t0, speed_mps=v, age_s=age,
-                         position_known=position_known, heading_known=heading_known)
         unseen = (prior.state.unseen_heading_var_rad2
                   if prior is not None and source == "restored" else 0.0)
-        if not heading_known:
+        if away and source != "set_pose":
             unseen = UNKNOWN_HEADING_VAR_RAD2
+        # What is unknown is said from the state itself: also of a restored one that was.
+        info = StartInfo(way_info, source, span_s=t - m.t0, speed_mps=v, age_s=age,
+                         position_known=_position_known(ekf),
+                         heading_known=unseen <= UNSEEN_HEADING_DEGRADED_RAD ** 2)
         return StartState(nav, ekf, gyro_bias, accel_bias, kvh_bias, scale, yaw, info,
                           unseen_heading_var_rad2=unseen)
 
@@ -790,11 +796,18 @@ class Initialiser:
         if self.position_from_set_pose:
             for i in range(3):
                 ekf.decouple(P0 + i, fp.init_position_std ** 2)
-        info = StartInfo("restored-parked", heading_source, age_s=prior.elapsed_s)
         unseen = s.unseen_heading_var_rad2 if heading_source == "restored" else 0.0
+        info = StartInfo("restored-parked", heading_source, age_s=prior.elapsed_s,
+                         position_known=_position_known(ekf),
+                         heading_known=unseen <= UNSEEN_HEADING_DEGRADED_RAD ** 2)
         return StartState(nav, ekf, list(s.gyro_bias_rad_s), list(s.accel_bias_mps2),
                           s.kvh_bias_rad_s, s.odometer_scale, quat_euler(*q)[2], info,
                           unseen_heading_var_rad2=unseen)
+
+
+def _position_known(ekf: ErrorStateEkf) -> bool:
+    P = ekf.P
+    return bool(P[P0, P0] + P[P0 + 1, P0 + 1] <= UNKNOWN_POSITION_DEGRADED_M ** 2)
 
 
 def _tilt_follows_accel_bias(ekf: ErrorStateEkf, nav: Strapdown, mean_std_mps2: float) -> None:

@@ -144,3 +144,25 @@ def test_a_start_on_the_road_away_from_the_parking_pose_says_it_knows_neither_wh
     assert min(b[4] for b in before) > UNKNOWN_POSITION_DEGRADED_M  # not the filter's own
     assert after and all(s is NavState.NAVIGATING and std < 1.0 for s, std, _, _ in after)
     assert max(a[2] for a in after) < 3.0 and max(a[3] for a in after) < 3.0
+
+
+def test_a_restart_keeps_saying_what_it_does_not_know() -> None:
+    """Restarted on the road from a state saved while position and heading were unknown: the
+    state carries the 10 km sigma and the unseen heading, and the start must say so too."""
+    from dataclasses import replace
+
+    from fusion.pipeline import DEGRADED_POSITION_UNKNOWN
+    from fusion.sim_restart import replay_with_restart
+
+    sim = simulate("moving-start", 2)
+    depot = replace(PipelineConfig.from_meta(sim.dataset.meta, "extended"),
+                    start_pose_in_motion=False)
+    depot.origin_latitude_deg += 0.012
+    depot.initial_heading_deg += 100.0
+    _, first, second = replay_with_restart(sim, depot, 60.0, 1.0)
+    assert not first.start_info.position_known
+    info = second.start_info
+    assert info.way == "restored-moving", info
+    assert not info.position_known and not info.heading_known, info
+    assert "position unknown, heading unknown" in info.words()
+    assert second.degraded_reason == DEGRADED_POSITION_UNKNOWN
