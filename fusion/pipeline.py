@@ -110,6 +110,9 @@ class Pipeline:
         self._tick_speed = (2.0 * math.pi * geo.wheel_radius_m / geo.ticks_per_rev
                             * config.filter.wheel_rate_hz)
         self._gz = math.nan  # the newest IMU sample's z rate (rad/s; NaN before the first)
+        # The last set_position while navigating: the published pose's time and its north,
+        # east (m) there (a heading set_pose turns the track since it about it).
+        self._fix: tuple[float, float, float] | None = None
 
     def _new_predictor(self) -> OutputPredictor:
         c = self.config
@@ -249,8 +252,10 @@ class Pipeline:
         if pub.published:
             pub.publish(self._k, self._last_t)
             now_yaw = pub.pose.yaw_rad
+            n_before, e_before = pub.pose.north_m, pub.pose.east_m
         else:
             now_yaw = nav.euler()[2]
+            n_before = e_before = 0.0
         d = math.remainder(heading_rad - now_yaw, 2.0 * math.pi)
         nav.correct(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, d)
         # The vehicle moves along its body: its velocity turns with the heading.
@@ -269,6 +274,19 @@ class Pipeline:
         if pub.published:
             # The pose now, turned with the filter: where a set_position next moves it from.
             pub.publish(self._k, self._last_t)
+            fix = self._fix
+            if fix is not None and fix[0] > f.tj:
+                # A position was given since the delayed filter's time: the track turns about
+                # it, not about the filter (which turned the stretch before it too: 49 m off
+                # with a position given 1 s before the heading, at 15 m/s).
+                _, n_fix, e_fix = fix
+                dn, de = n_before - n_fix, e_before - e_fix
+                north = n_fix + cd * dn - sd * de - pub.pose.north_m
+                east = e_fix + sd * dn + cd * de - pub.pose.east_m
+                nav.moved_to(nav.lat + north / (nav.rm + nav.h),
+                             nav.lon + east / ((nav.rn + nav.h) * math.cos(nav.lat)), nav.h)
+                self._rebase()
+                pub.publish(self._k, self._last_t)
 
     def set_position(self, latitude_rad: float | None = None, longitude_rad: float | None = None,
                      height_m: float | None = None) -> None:
@@ -289,6 +307,7 @@ class Pipeline:
         nav, ekf = f.nav, f.ekf
         pub = self.predictor
         if pub.published:
+            pub.publish(self._k, self._last_t)  # the pose now, not the last one on the grid
             lat, lon, h = pub.pose.latitude_rad, pub.pose.longitude_rad, pub.pose.height_m
         else:
             lat, lon, h = nav.lat, nav.lon, nav.h
@@ -303,6 +322,9 @@ class Pipeline:
                 ekf.decouple(P0 + i, var)
         f.corrected = f.cov_changed = f.jumped = True
         self._rebase()
+        if pub.published and (latitude_rad is not None or longitude_rad is not None):
+            pub.publish(self._k, self._last_t)
+            self._fix = (pub.pose.t, pub.pose.north_m, pub.pose.east_m)
 
     # ------------------------------------------------------------------ samples
     def yaw_gyro(self, t: float, rate: float, valid: bool) -> None:

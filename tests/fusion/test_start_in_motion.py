@@ -166,3 +166,50 @@ def test_a_restart_keeps_saying_what_it_does_not_know() -> None:
     assert not info.position_known and not info.heading_known, info
     assert "position unknown, heading unknown" in info.words()
     assert second.degraded_reason == DEGRADED_POSITION_UNKNOWN
+
+
+@pytest.mark.parametrize("heading_after_s", [0.0, 1.0])
+def test_a_position_then_a_heading_set_pose_land_where_given(heading_after_s: float) -> None:
+    """The position and the heading of the truck on the road given apart (two set_pose
+    messages, the position first), within the filter's 3.5 s delay. The heading turned the
+    track since the delayed filter's time about it, the stretch before the position too:
+    49 m off with a sigma of 11 m (1 s apart), 67 m with 0.2 m (at once)."""
+    from dataclasses import replace
+
+    from fusion.earth import LocalFrame
+
+    sim = simulate("moving-start", 2)
+    ds = sim.dataset
+    truth = ds.truth
+    assert truth is not None
+    depot = replace(PipelineConfig.from_meta(ds.meta, "extended"), start_pose_in_motion=False)
+    depot.origin_latitude_deg += 0.012
+    depot.initial_heading_deg += 100.0
+    pipe = Pipeline(depot)
+    frame = LocalFrame(math.radians(ds.meta.origin.latitude_deg),
+                       math.radians(ds.meta.origin.longitude_deg), ds.meta.origin.height_m)
+
+    def truth_at(t: float) -> np.ndarray:
+        return truth[int(np.argmin(np.abs(truth[:, 0] - t)))]
+
+    t_pos = t_head = math.inf
+    worst = 0.0
+    for t in feed(pipe, ds):
+        if pipe.filter is None:
+            continue
+        if t_pos == math.inf and t >= pipe.start_info.t + 10.0:
+            tr = truth_at(pipe.predictor.pose.t)
+            pipe.set_position(*frame.geodetic(tr[1], tr[2], tr[3]))
+            t_pos, t_head = t, t + heading_after_s
+        if t >= t_head:
+            pipe.set_pose(math.radians(truth_at(pipe.predictor.pose.t)[9]))
+            t_head = -math.inf  # given
+        if t_head == -math.inf:
+            p = pipe.predictor.pose
+            tr = truth_at(p.t)
+            n, e, _ = frame.ned(p.latitude_rad, p.longitude_rad, p.height_m)
+            worst = max(worst, abs(n - tr[1]) / p.std_north_m, abs(e - tr[2]) / p.std_east_m)
+            if t > t_pos + 20.0:
+                assert math.hypot(n - tr[1], e - tr[2]) < 1.0
+                break
+    assert worst < 3.0
