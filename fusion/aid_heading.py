@@ -113,6 +113,20 @@ class KvhHeading:
         ry = wy - (c[1] * win[0] + c[4] * win[1] + c[7] * win[2])
         rz = rate - self.bias_rad_s - (c[2] * win[0] + c[5] * win[1] + c[8] * win[2])
         yaw_rate = (math.sin(roll) * ry + math.cos(roll) * rz) / math.cos(pitch)
+        self._integrate(t, yaw_rate, rate, counted)
+
+    def add_steady(self, t: float, rate: float, nav: Strapdown, roll: float, pitch: float
+                   ) -> None:
+        """One KVH sample with no IMU beside it (an outage): at ``roll`` and ``pitch``, the
+        body's y rate unknown, taken as a steady turn's (ω_y = ψ̇ sin φ cos θ, no roll or
+        pitch rate), so ψ̇ = ω_z / (cos φ cos θ). With ω_y taken for zero, ψ̇ comes out
+        cos²φ short: 0.27 % at 3° of bank, 0.25° over a 90° bend."""
+        c = nav.dcm()
+        win = nav.nav_rate()
+        rz = rate - self.bias_rad_s - (c[2] * win[0] + c[5] * win[1] + c[8] * win[2])
+        self._integrate(t, rz / (math.cos(roll) * math.cos(pitch)), rate, True)
+
+    def _integrate(self, t: float, yaw_rate: float, rate: float, counted: bool) -> None:
         dt = t - self.t
         self.yaw_rad += yaw_rate * dt
         self._timing_var += (self.time_std_s * self._blocks.add(yaw_rate, dt)) ** 2
@@ -122,25 +136,6 @@ class KvhHeading:
         if counted:
             self.rate_sum += rate - self.bias_rad_s
             self.samples += 1.0
-
-    def add_steady(self, t: float, rate: float, nav: Strapdown, roll: float, pitch: float
-                   ) -> None:
-        """One KVH sample with no IMU beside it (an outage): at ``roll`` and ``pitch``, the
-        body's y rate unknown, taken as a steady turn's (ω_y = ψ̇ sin φ cos θ, no roll or
-        pitch rate), so ψ̇ = ω_z / (cos φ cos θ). With ω_y taken for zero, a 90° bend banked
-        3° came out 0.25° short: a heading error outside 3 sigma for the rest of the run."""
-        c = nav.dcm()
-        win = nav.nav_rate()
-        rz = rate - self.bias_rad_s - (c[2] * win[0] + c[5] * win[1] + c[8] * win[2])
-        yaw_rate = rz / (math.cos(roll) * math.cos(pitch))
-        dt = t - self.t
-        self.yaw_rad += yaw_rate * dt
-        self._timing_var += (self.time_std_s * self._blocks.add(yaw_rate, dt)) ** 2
-        self.seen = True
-        self.t = t
-        self.rate = yaw_rate
-        self.rate_sum += rate - self.bias_rad_s
-        self.samples += 1.0
 
     def take_timing_var(self) -> float:
         """The integral's variance from the stamps' error since the last call (rad²)."""

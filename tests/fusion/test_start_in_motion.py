@@ -9,10 +9,13 @@ centripetal term of its own (``ω × (ω × r)``), and its path is not the axle'
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
+from fusion.dataset import Dataset, DatasetMeta
+from fusion.earth import LocalFrame
 from fusion.measurements import NavState
 from fusion.pipeline import Pipeline, PipelineConfig
 from fusion.sim import SensorErrors, simulate
@@ -64,8 +67,6 @@ def test_in_motion_start_position_is_the_imus_not_the_axles(started) -> None:
 def test_a_restart_while_driving_levels_with_the_saved_biases() -> None:
     """A restored-moving start knows the accelerometer biases its saved state estimated: the
     levelling must take them out (uncorrected, a bias b tilts the start by b / g)."""
-    from dataclasses import replace
-
     from fusion.sim_restart import replay_with_restart
 
     # The realistic sensors with a 0.03 m/s² (datasheet) accelerometer bias: seed 1 draws
@@ -86,28 +87,34 @@ def test_a_restart_while_driving_levels_with_the_saved_biases() -> None:
     assert poses[i, 8] - truth[k, 8] == pytest.approx(0.0, abs=0.08)  # pitch, deg
 
 
+def _depot(meta: DatasetMeta) -> PipelineConfig:
+    """The daemon's kind of configuration: parked 2 km north-east of where the data begin,
+    facing 100° away."""
+    cfg = replace(PipelineConfig.from_meta(meta, "extended"), start_pose_in_motion=False)
+    cfg.origin_latitude_deg += 0.012
+    cfg.origin_longitude_deg += 0.012
+    cfg.initial_heading_deg += 100.0
+    return cfg
+
+
+def _away_from_the_depot() -> tuple[Dataset, np.ndarray, Pipeline, LocalFrame]:
+    """moving-start seed 2 in a pipeline configured with the depot, and the frame of the
+    data's own origin the truth is in."""
+    ds = simulate("moving-start", 2).dataset
+    assert ds.truth is not None
+    frame = LocalFrame(math.radians(ds.meta.origin.latitude_deg),
+                       math.radians(ds.meta.origin.longitude_deg), ds.meta.origin.height_m)
+    return ds, ds.truth, Pipeline(_depot(ds.meta)), frame
+
+
 def test_a_start_on_the_road_away_from_the_parking_pose_says_it_knows_neither_where_nor_which_way(
 ) -> None:
     """The daemon's start pose is where the truck parks. Started on the road with nothing to
     restore, it is somewhere else, facing some other way: the first pose and every one after
     it must be degraded with sigmas that hold the truth, until a set_pose gives both."""
-    from dataclasses import replace
-
-    from fusion.earth import LocalFrame
     from fusion.pipeline import DEGRADED_POSITION_UNKNOWN, UNKNOWN_POSITION_DEGRADED_M
 
-    sim = simulate("moving-start", 2)
-    ds = sim.dataset
-    truth = ds.truth
-    assert truth is not None
-    # Parked 2 km north-east of where the data begin, facing 100° away.
-    depot = replace(PipelineConfig.from_meta(ds.meta, "extended"), start_pose_in_motion=False)
-    depot.origin_latitude_deg += 0.012
-    depot.origin_longitude_deg += 0.012
-    depot.initial_heading_deg += 100.0
-    pipe = Pipeline(depot)
-    data_frame = LocalFrame(math.radians(ds.meta.origin.latitude_deg),
-                            math.radians(ds.meta.origin.longitude_deg), ds.meta.origin.height_m)
+    ds, truth, pipe, data_frame = _away_from_the_depot()
 
     def errors_in_sigmas() -> tuple[float, float]:
         p = pipe.predictor.pose
@@ -149,17 +156,11 @@ def test_a_start_on_the_road_away_from_the_parking_pose_says_it_knows_neither_wh
 def test_a_restart_keeps_saying_what_it_does_not_know() -> None:
     """Restarted on the road from a state saved while position and heading were unknown: the
     state carries the 10 km sigma and the unseen heading, and the start must say so too."""
-    from dataclasses import replace
-
     from fusion.pipeline import DEGRADED_POSITION_UNKNOWN
     from fusion.sim_restart import replay_with_restart
 
     sim = simulate("moving-start", 2)
-    depot = replace(PipelineConfig.from_meta(sim.dataset.meta, "extended"),
-                    start_pose_in_motion=False)
-    depot.origin_latitude_deg += 0.012
-    depot.initial_heading_deg += 100.0
-    _, first, second = replay_with_restart(sim, depot, 60.0, 1.0)
+    _, first, second = replay_with_restart(sim, _depot(sim.dataset.meta), 60.0, 1.0)
     assert not first.start_info.position_known
     info = second.start_info
     assert info.way == "restored-moving", info
@@ -174,20 +175,8 @@ def test_a_position_then_a_heading_set_pose_land_where_given(heading_after_s: fl
     messages, the position first), within the filter's 3.5 s delay. The heading turned the
     track since the delayed filter's time about it, the stretch before the position too:
     49 m off with a sigma of 11 m (1 s apart), 67 m with 0.2 m (at once)."""
-    from dataclasses import replace
 
-    from fusion.earth import LocalFrame
-
-    sim = simulate("moving-start", 2)
-    ds = sim.dataset
-    truth = ds.truth
-    assert truth is not None
-    depot = replace(PipelineConfig.from_meta(ds.meta, "extended"), start_pose_in_motion=False)
-    depot.origin_latitude_deg += 0.012
-    depot.initial_heading_deg += 100.0
-    pipe = Pipeline(depot)
-    frame = LocalFrame(math.radians(ds.meta.origin.latitude_deg),
-                       math.radians(ds.meta.origin.longitude_deg), ds.meta.origin.height_m)
+    ds, truth, pipe, frame = _away_from_the_depot()
 
     def truth_at(t: float) -> np.ndarray:
         return truth[int(np.argmin(np.abs(truth[:, 0] - t)))]
