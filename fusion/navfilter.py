@@ -501,13 +501,14 @@ class NavFilter:
         squared off (4.7° of roll, its sigma 0.05°)."""
         nav, fp = self.nav, self.fp
         half = 0.5 * self.config.moving_window_s
-        if (fit is None or n_after < half * fp.imu_rate_hz
-                or wheels_after[-1][0] - wheels_after[0][0] < half):
+        if fit is None:
+            return None
+        span = wheels_after[-1][0] - wheels_after[0][0]
+        if n_after < half * fp.imu_rate_hz or span < half:
             return None
         speed, accel, accel_std = fit
         # The slope's sigma is no smaller than the speeds' own noise allows over the span (a
         # fit through quantised speeds can leave no residual).
-        span = wheels_after[-1][0] - wheels_after[0][0]
         accel_std = max(accel_std, fp.wheel_speed_std / (span * math.sqrt(len(wheels_after)
                                                                            / 12.0)))
         _, fx, fy, fz, gx, gy, gz = imu_after
@@ -559,8 +560,8 @@ class NavFilter:
         the aiding samples of the outage (``events``: the horizon's, in time order), level the
         attitude again from what follows it (``imu_after``: the mean raw IMU sample, t first,
         of ``n_after`` samples, and ``wheels_after``: the wheel samples, as the horizon's
-        lookahead gives them), and
-        grow the covariance by what that cannot know. Counted as a reset."""
+        lookahead gives them), and grow the covariance by what that cannot know. Counted as a
+        reset."""
         nav, ekf, fp = self.nav, self.ekf, self.fp
         gap = t_end - self.tj
         self.propagate()
