@@ -45,15 +45,14 @@ _FILTER_OPTIONS = (("mode", "--mode"), ("no_mcra", "--no-mcra"), ("free", "--fre
 
 def state_summary(states: list[tuple[float, str, str]], poses: FloatArray) -> str:
     """The share of the published time in each state, from the state changes."""
-    if not states or poses.shape[0] < 2:
+    end = float(poses[-1, 0]) if poses.shape[0] else 0.0
+    total = end - states[0][0] if states else 0.0
+    if total <= 0.0:
         return "states: none"
-    end = float(poses[-1, 0])
-    total = end - states[0][0]
     spent: dict[str, float] = {}
     for (t, state, _), nxt in zip(states, [*(s[0] for s in states[1:]), end], strict=True):
         spent[state] = spent.get(state, 0.0) + nxt - t
-    shares = ", ".join(f"{state} {100.0 * d / total:.1f} %" for state, d in spent.items()
-                       if total > 0.0)
+    shares = ", ".join(f"{state} {100.0 * d / total:.1f} %" for state, d in spent.items())
     return f"states: {shares} (changes in states.csv)"
 
 
