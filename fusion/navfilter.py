@@ -625,8 +625,7 @@ class NavFilter:
         dn, de, dd = turned_offset(c0, quat_to_dcm(nav.qw, nav.qx, nav.qy, nav.qz),
                                    lever_m(self.config.vehicle))
         north, east, down = dr.north_m + dn, dr.east_m + de, dr.down_m + dd
-        nav.moved_to(nav.lat + north / (nav.rm + nav.h),
-                     nav.lon + east / ((nav.rn + nav.h) * math.cos(nav.lat)), nav.h - down)
+        nav.moved_by(north, east, down)
         # What the dead reckoning cannot know grows the covariance.
         rate_known = kvh_seen or rate_after
         heading_var_before = self._heading_var()

@@ -283,8 +283,7 @@ class Pipeline:
                 dn, de = n_before - n_fix, e_before - e_fix
                 north = n_fix + cd * dn - sd * de - pub.pose.north_m
                 east = e_fix + sd * dn + cd * de - pub.pose.east_m
-                nav.moved_to(nav.lat + north / (nav.rm + nav.h),
-                             nav.lon + east / ((nav.rn + nav.h) * math.cos(nav.lat)), nav.h)
+                nav.moved_by(north, east, 0.0)
                 self._rebase()
                 pub.publish(self._k, self._last_t)
 

@@ -135,6 +135,12 @@ class Strapdown:
         self.lat, self.lon, self.h = latitude_rad, longitude_rad, height_m
         self._new_position()
 
+    def moved_by(self, north_m: float, east_m: float, down_m: float) -> None:
+        """Move the position by a small offset in the local tangent plane."""
+        self.moved_to(self.lat + north_m / (self.rm + self.h),
+                      self.lon + east_m / ((self.rn + self.h) * math.cos(self.lat)),
+                      self.h - down_m)
+
     def _new_position(self) -> None:
         sl = math.sin(self.lat)
         self.rm, self.rn = radii(sl)
